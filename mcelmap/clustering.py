@@ -4,12 +4,11 @@ A sample belongs to the node at the smallest Euclidean distance; ties go to the 
 index (distances compared as float64 sums of squared coordinate differences). Nodes without
 samples have empty clusters.
 
-:class:`NodeAssignment` keeps the assignment between EM iterations. For each sample it keeps
-the :data:`N_CANDIDATES` nodes that were nearest when it was last searched and a lower bound
-on the distance to every other node (the distance to the next-nearest one, lowered by how far
-the nodes have moved since). While the nearest candidate is closer than that bound, it is the
-nearest node of all, so an iteration costs one distance per candidate; samples whose bound no
-longer clears are searched again with a k-d tree. The result equals an exhaustive search.
+:class:`NodeAssignment` keeps the assignment between EM iterations. Each sample keeps the
+:data:`N_CANDIDATES` nodes that were nearest when it was last scanned and a lower bound on the
+distance to every other node, so while the nodes move little an iteration costs a few
+distances per sample; the compiled kernel :mod:`mcelmap._clustering` does the work. The result
+equals an exhaustive search.
 """
 
 from __future__ import annotations
@@ -17,64 +16,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from mcelmap import _clustering
 from mcelmap.demonstrations import DemonstrationSet
 
-# Distances closer than this (relative) are treated as ties and settled by an exact search.
+# Bounds must clear each other by this much of the coordinates' magnitude: it absorbs the
+# rounding of distances and of bounds carried over many iterations (about 1e-15 relative).
 _MARGIN = 1e-9
-#: Nodes a sample re-checks every iteration before its bound forces a new search.
+#: Nodes a sample re-checks every iteration before its bound forces a new scan.
 N_CANDIDATES = 8
 
 
-def _squared_distances(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """(p, M) squared Euclidean distances, summed dimension by dimension."""
-    out = (points[:, 0:1] - nodes[:, 0]) ** 2
-    for k in range(1, points.shape[1]):
-        out += (points[:, k : k + 1] - nodes[:, k]) ** 2
-    return out
-
-
-def _candidate_distances(
-    points: np.ndarray, nodes: np.ndarray, candidates: np.ndarray
-) -> np.ndarray:
-    """(p, K) squared distances of each sample (p, d) to its candidate nodes (indices (p, K)
-    into ``nodes``), summed dimension by dimension exactly as :func:`_squared_distances`."""
-    columns = np.ascontiguousarray(nodes.T)
-    # In place, as (node - point)^2: equal bit for bit to (point - node)^2, fewer temporaries.
-    out = np.take(columns[0], candidates)
-    out -= points[:, 0:1]
-    np.square(out, out=out)
-    for k in range(1, points.shape[1]):
-        term = np.take(columns[k], candidates)
-        term -= points[:, k : k + 1]
-        np.square(term, out=term)
-        out += term
-    return out
-
-
-def _overlaps(upper: np.ndarray, lower: np.ndarray) -> np.ndarray:
-    """True where an upper bound does not clear a lower bound by the rounding margin."""
-    return upper * (1 + _MARGIN) >= lower * (1 - _MARGIN)
-
-
-def _exhaustive(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Nearest node of each sample by the rule of the module docstring, searching all nodes."""
-    return _squared_distances(points, nodes).argmin(axis=1)
-
-
-def _search(points: np.ndarray, nodes: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The ``k`` nearest nodes of each sample, sorted by node index (p, k), and the distance to
-    the nearest node outside them (p,), inf when there is none."""
-    if k >= len(nodes):
-        candidates = np.broadcast_to(np.arange(len(nodes)), (len(points), len(nodes)))
-        return candidates.copy(), np.full(len(points), np.inf)
-    dist, index = cKDTree(nodes).query(points, k=k + 1)
-    return np.sort(index[:, :k], axis=1), dist[:, k]
-
-
 def nearest_nodes(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
-    """Index of the nearest node of each sample: (P, d), (M, d) -> (P,) ints (M >= 2)."""
+    """Index of the nearest node of each sample: (P, d), (M, d) -> (P,) ints."""
     return NodeAssignment(points).assign(nodes)
 
 
@@ -85,53 +39,50 @@ class NodeAssignment:
     ----------
     points:
         (P, d) samples; they do not change between calls.
+
+    Attributes
+    ----------
+    labels : (P,) node of each sample at the last :meth:`assign`, or None before it.
+    n_scans_ : samples that the last :meth:`assign` compared with every node.
     """
 
     def __init__(self, points: np.ndarray) -> None:
-        self.points = points
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        self._scale = float(np.abs(self.points).max(initial=0.0))
         self.labels: np.ndarray | None = None
+        self.n_scans_ = 0
         self._nodes: np.ndarray | None = None
         self._candidates = np.empty((0, 0), dtype=np.intp)
-        self._outside = np.empty(0)
+        self._outside = np.empty(len(self.points))
 
     def copy(self) -> NodeAssignment:
         """An independent assignment with the same state (to warm-start another EM run)."""
-        twin = NodeAssignment(self.points)
-        if self.labels is not None:
-            twin.labels = self.labels.copy()
-            twin._nodes = self._nodes.copy()
-            twin._candidates = self._candidates.copy()
-            twin._outside = self._outside.copy()
+        twin = NodeAssignment.__new__(NodeAssignment)
+        twin.points, twin._scale, twin.n_scans_ = self.points, self._scale, self.n_scans_
+        twin.labels = None if self.labels is None else self.labels.copy()
+        twin._nodes = None if self._nodes is None else self._nodes.copy()
+        twin._candidates, twin._outside = self._candidates.copy(), self._outside.copy()
         return twin
 
     def assign(self, nodes: np.ndarray) -> np.ndarray:
         """Assign every sample to its nearest node of ``nodes`` (M, d); returns (P,) labels, a new
         array on every call."""
-        k = min(N_CANDIDATES, len(nodes))
-        if self.labels is None or self._nodes.shape != nodes.shape:
-            self._candidates, self._outside = _search(self.points, nodes, k)
+        nodes = np.ascontiguousarray(nodes, dtype=np.float64)
+        first = self.labels is None or self._nodes.shape != nodes.shape
+        if first:
+            k = min(N_CANDIDATES, len(nodes))
+            self._candidates = np.empty((len(self.points), k), dtype=np.intp)
+            shift = 0.0
         else:
-            self._outside -= np.sqrt(((nodes - self._nodes) ** 2).sum(axis=1)).max()
+            shift = float(np.sqrt(((nodes - self._nodes) ** 2).sum(axis=1)).max())
+        labels = np.empty(len(self.points), dtype=np.intp)
+        margin = _MARGIN * (self._scale + float(np.abs(nodes).max()) + shift)
+        self.n_scans_ = _clustering.assign(
+            self.points, nodes, self._candidates, self._outside, labels, shift, margin, first
+        )
         self._nodes = nodes.copy()
-        squared = _candidate_distances(self.points, nodes, self._candidates)
-        best = squared.argmin(axis=1)  # candidates are sorted: ties go to the lowest index
-        rows = np.arange(len(best))
-        labels = self._candidates[rows, best]
-        nearest = np.sqrt(squared[rows, best])
-        unsure = np.flatnonzero(_overlaps(nearest, self._outside))
-        if unsure.size:
-            candidates, outside = _search(self.points[unsure], nodes, k)
-            self._candidates[unsure], self._outside[unsure] = candidates, outside
-            sub = _candidate_distances(self.points[unsure], nodes, candidates)
-            best = sub.argmin(axis=1)
-            labels[unsure] = candidates[np.arange(len(best)), best]
-            near = np.sqrt(sub[np.arange(len(best)), best])
-            # A tie with the first node outside the candidates: settle it over all nodes.
-            tied = unsure[_overlaps(near, outside)]
-            if tied.size:
-                labels[tied] = _exhaustive(self.points[tied], nodes)
         self.labels = labels
-        return labels
+        return labels.copy()
 
 
 @dataclass(frozen=True)
@@ -167,16 +118,12 @@ def cluster_statistics(
 ) -> ClusterStatistics:
     """Per-demonstration counts and coordinate sums of a nearest-node assignment."""
     n_demos, n_dims = data.n_demos, data.n_dims
-    key = data.demo_index * n_nodes + labels
-    size = n_demos * n_nodes
-    counts = np.bincount(key, minlength=size).astype(np.float64)
-    sums = np.array(
-        [
-            [np.bincount(key, weights=coordinate[:, k], minlength=size) for k in range(n_dims)]
-            for coordinate in data.coordinates
-        ]
-    )  # (3, d, N*M)
+    counts = np.zeros(n_demos * n_nodes)
+    sums = np.zeros((3, n_demos * n_nodes, n_dims))
+    _clustering.accumulate(
+        data.demo_index, np.asarray(labels, dtype=np.intp), data.coordinates, n_nodes, counts, sums
+    )
     return ClusterStatistics(
         demo_counts=counts.reshape(n_demos, n_nodes),
-        demo_sums=sums.reshape(3, n_dims, n_demos, n_nodes).transpose(0, 2, 3, 1),
+        demo_sums=sums.reshape(3, n_demos, n_nodes, n_dims),
     )

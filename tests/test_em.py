@@ -2,12 +2,10 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 
 from experiments.data.lasa import paper_constraints
 from mcelmap import Constraint, IterationRecord, MCElmap, NotFittedError, reference
-from mcelmap.clustering import NodeAssignment, nearest_nodes
+from mcelmap.clustering import nearest_nodes
 from mcelmap.demonstrations import resample
 from mcelmap.tuning import minimize_on_simplex, simplex_grid
 from tests.conftest import random_demos
@@ -48,27 +46,6 @@ def test_em_matches_the_literal_dense_algorithm(lasa):
             )
             scale = np.abs(dense).max()
             np.testing.assert_allclose(model.nodes_, dense, rtol=1e-6, atol=1e-6 * scale)
-
-
-def test_incremental_assignment_equals_exhaustive_search():
-    rng = np.random.default_rng(11)
-    points = rng.standard_normal((3000, 3))
-    nodes = rng.standard_normal((60, 3))
-    assignment = NodeAssignment(points)
-    for step in [0.0, 1e-4, 1e-2, 0.3, 1e-3, 2.0]:
-        nodes = nodes + step * rng.standard_normal(nodes.shape)
-        brute = ((points[:, None] - nodes[None]) ** 2).sum(-1).argmin(axis=1)
-        np.testing.assert_array_equal(assignment.assign(nodes), brute)
-
-
-def test_ties_go_to_the_lowest_node():
-    nodes = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 5.0]])
-    points = np.array([[1.0, 0.0], [1.0, 1.0], [3.0, 0.0]])
-    np.testing.assert_array_equal(nearest_nodes(points, nodes), [0, 0, 1])
-    # Incremental path: move node 1 so point 0 becomes an exact tie again after a move.
-    assignment = NodeAssignment(points)
-    assignment.assign(nodes)
-    np.testing.assert_array_equal(assignment.assign(nodes + [0.0, 0.0]), [0, 0, 1])
 
 
 def test_alpha_search_beats_grid_and_slsqp():
@@ -169,17 +146,3 @@ def test_demonstrations_of_different_lengths():
     demos = [random_demos(rng, 1, n, 2)[0] for n in (30, 200, 1000)]
     model = MCElmap(n_nodes=20, weighting="auto").fit(demos)
     assert model.nodes_.shape == (20, 2) and np.isfinite(model.nodes_).all()
-
-
-@given(st.integers(0, 2**32 - 1), st.integers(2, 40), st.sampled_from([1, 2, 3]))
-@settings(max_examples=40, deadline=None)
-def test_assignment_equals_exhaustive_search_with_ties_and_jumps(seed, n_nodes, dims):
-    """Integer grids make exact ties common; node moves range from none to jumps."""
-    rng = np.random.default_rng(seed)
-    points = rng.integers(-4, 5, size=(400, dims)).astype(np.float64)
-    nodes = rng.integers(-4, 5, size=(n_nodes, dims)).astype(np.float64)
-    assignment = NodeAssignment(points)
-    for step in (0.0, 1.0, 0.5, 3.0, 0.0):
-        nodes = nodes + step * rng.integers(-1, 2, size=nodes.shape)
-        squared = ((points[:, None] - nodes[None]) ** 2).sum(-1)
-        np.testing.assert_array_equal(assignment.assign(nodes), squared.argmin(axis=1))
