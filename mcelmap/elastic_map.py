@@ -64,26 +64,30 @@ class IterationRecord:
 
 
 class _ClusteredProblem:
-    """H and b of eq. (opt) per coordinate for one clustering, so any weights combine cheaply."""
+    """H and b of eq. (opt) per coordinate for one clustering, so any weights combine cheaply.
 
-    def __init__(self, ops: NodeOperators, stats: ClusterStatistics) -> None:
+    Only the coordinates in ``used`` are assembled: a coordinate of weight 0 adds nothing.
+    """
+
+    def __init__(
+        self, ops: NodeOperators, stats: ClusterStatistics, used: tuple[int, ...] = (0, 1, 2)
+    ) -> None:
         counts = stats.counts
         sums = stats.sums
         self.ops = ops
-        self.grams = np.stack([ops.gram_band(k, counts**2) for k in range(3)])  # (3, 3, M)
-        self.rhs = np.stack(
-            [ops.apply_transpose(k, counts[:, None] * sums[k]) for k in range(3)]
-        )  # (3, M, d)
+        self.used = used
+        self.grams = ops.gram_bands(counts**2, used)  # (k, 3, M)
+        self.rhs = ops.apply_transpose(counts[:, None] * sums[list(used)], used)  # (k, M, d)
 
     def band(self, weights: np.ndarray, stretch: float, bend: float) -> np.ndarray:
         return (
-            np.tensordot(weights, self.grams, axes=1)
+            np.tensordot(weights[list(self.used)], self.grams, axes=1)
             + stretch * self.ops.stretch_band
             + bend * self.ops.bend_band
         )
 
     def rhs_for(self, weights: np.ndarray) -> np.ndarray:
-        return np.tensordot(weights, self.rhs, axes=1)
+        return np.tensordot(weights[list(self.used)], self.rhs, axes=1)
 
 
 class MCElmap:
@@ -298,13 +302,18 @@ class MCElmap:
         labels = assignment.assign(nodes)  # a new array on every call
         history: list[IterationRecord] = []
         hyper = held
+        fixed = self._fixed_weights()
+        # Fixed weights need betas only for the record: they are computed once, at the end.
+        used = (0, 1, 2) if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
         betas = self.betas_ if held is not None else np.full(3, 1 / 3)
         converged = False
         for iteration in range(1, self.max_iter + 1):
             stats = cluster_statistics(data, labels, m)
-            problem = _ClusteredProblem(ops, stats)
+            problem = _ClusteredProblem(ops, stats, used)
+            start = nodes
             if held is None:
-                betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
+                if fixed is None:
+                    betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
                 hyper = self._tune(betas, problem, stats, nodes, solver, hyper)
             nodes = solver.solve(
                 problem.band(hyper.weights, hyper.stretch, hyper.bend),
@@ -328,6 +337,8 @@ class MCElmap:
                 converged = True
                 break
             labels = new_labels
+        if held is None and fixed is not None:
+            betas = scaling_factors(demonstration_residuals(ops, stats, start))
         if not converged:
             logger.info(
                 "MC-Elmap EM reached max_iter=%d with %d samples still changing node",

@@ -57,7 +57,7 @@ def rib_energy(nodes: np.ndarray) -> float:
 
 def node_coordinates(ops: NodeOperators, nodes: np.ndarray) -> np.ndarray:
     """(3, M, d): the map in Cartesian, tangent and Laplacian coordinates."""
-    return np.stack([ops.apply(k, nodes) for k in range(3)])
+    return ops.apply(nodes)
 
 
 def approximation_residuals(

@@ -19,6 +19,7 @@ Band matrices are stored in LAPACK's upper form, an array ``band`` of shape (3, 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 
 import clarabel
@@ -31,6 +32,8 @@ from mcelmap.errors import InfeasibleConstraintsError, MCElmapError, SingularSys
 from mcelmap.operators import edge_matrix, laplacian_matrix, rib_matrix, tangent_matrix
 
 COORDINATES = ("cartesian", "tangent", "laplacian")
+#: Indices of all three coordinates (the default selection of :class:`NodeOperators`).
+ALL = (0, 1, 2)
 
 
 def band_from_sparse(matrix: sp.sparray) -> np.ndarray:
@@ -98,32 +101,38 @@ class NodeOperators:
         for array in (self.stencils, self.stretch_band, self.bend_band):
             array.flags.writeable = False
 
-    def apply(self, k: int, x: np.ndarray) -> np.ndarray:
-        """A_k @ x for x of shape (M, d), from the stencil (cheaper than a sparse product)."""
-        low, main, up = self.stencils[k][:, :, None]
+    def apply(self, x: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
+        """(k, M, d): ``A_c @ x`` for each coordinate c of ``coordinates`` and x of shape
+        (M, d), from the stencils (cheaper than sparse products)."""
+        low, main, up = self._stencil_columns(coordinates)
         out = main * x
-        out[1:] += low[1:] * x[:-1]
-        out[:-1] += up[:-1] * x[1:]
+        out[:, 1:] += low[:, 1:] * x[:-1]
+        out[:, :-1] += up[:, :-1] * x[1:]
         return out
 
-    def apply_transpose(self, k: int, x: np.ndarray) -> np.ndarray:
-        """A_k' @ x for x of shape (M, d)."""
-        low, main, up = self.stencils[k][:, :, None]
+    def apply_transpose(self, x: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
+        """(k, M, d): ``A_c' @ x[i]`` for the i-th coordinate c of ``coordinates``; x is
+        (k, M, d)."""
+        low, main, up = self._stencil_columns(coordinates)
         out = main * x
-        out[:-1] += low[1:] * x[1:]
-        out[1:] += up[:-1] * x[:-1]
+        out[:, :-1] += low[:, 1:] * x[:, 1:]
+        out[:, 1:] += up[:, :-1] * x[:, :-1]
         return out
 
-    def gram_band(self, k: int, weights: np.ndarray) -> np.ndarray:
-        """(3, M) band of ``A_k' diag(weights) A_k`` for coordinate k (0, 1, 2)."""
-        low, main, up = self.stencils[k]
-        band = np.zeros((3, self.n_nodes))
-        band[2] = weights * main**2
-        band[2, 1:] += (weights * up**2)[:-1]
-        band[2, :-1] += (weights * low**2)[1:]
-        band[1, 1:] = (weights * main * up)[:-1] + (weights * low * main)[1:]
-        band[0, 2:] = (weights * low * up)[1:-1]
+    def gram_bands(self, weights: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
+        """(k, 3, M): the band of ``A_c' diag(weights) A_c`` for each coordinate c."""
+        low, main, up = np.moveaxis(self.stencils[list(coordinates)], 1, 0)
+        band = np.zeros((len(coordinates), 3, self.n_nodes))
+        band[:, 2] = weights * main**2
+        band[:, 2, 1:] += (weights * up**2)[:, :-1]
+        band[:, 2, :-1] += (weights * low**2)[:, 1:]
+        band[:, 1, 1:] = (weights * main * up)[:, :-1] + (weights * low * main)[:, 1:]
+        band[:, 0, 2:] = (weights * low * up)[:, 1:-1]
         return band
+
+    def _stencil_columns(self, coordinates: Sequence[int]) -> np.ndarray:
+        """(3, k, M, 1): sub-, main and super-diagonals of the chosen operators, for (M, d)."""
+        return np.moveaxis(self.stencils[list(coordinates)], 1, 0)[..., None]
 
 
 @lru_cache(maxsize=16)
@@ -159,6 +168,10 @@ class _FreeBlock:
         self.mask1 = gap1 <= 2
         self.index2 = free[2:]
         self.mask2 = gap2 == 2
+        # A run of consecutive nodes (pins at the ends only) is a plain slice of the band:
+        # dpbsv never reads the entries of its first columns that point above the block.
+        contiguous = free.size > 0 and free[-1] - free[0] + 1 == free.size
+        self.span = slice(int(free[0]), int(free[-1]) + 1) if contiguous else None
 
     def sub_band(self, band: np.ndarray) -> np.ndarray:
         flat = band.reshape(-1)
@@ -201,8 +214,11 @@ class EqualitySolver:
         for block in self.blocks:
             if block.free.size == 0:
                 continue
-            if block.free.size == self.constraints.n_nodes:
-                y[:, block.dims] = _banded_cholesky_solve(band, reduced[:, block.dims])
+            if block.span is not None:
+                span = block.span
+                y[span, block.dims] = _banded_cholesky_solve(
+                    band[:, span], reduced[span, block.dims]
+                )
             else:
                 sub = block.sub_band(band)
                 y[np.ix_(block.free, block.dims)] = _banded_cholesky_solve(

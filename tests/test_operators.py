@@ -51,12 +51,24 @@ def test_band_forms_equal_sparse_products(n):
     rng = np.random.default_rng(n)
     ops = NodeOperators(n)
     weights = rng.random(n)
+    x = rng.standard_normal((n, 2))
+    stacked = rng.standard_normal((3, n, 2))
+    bands, images, transposed = (
+        ops.gram_bands(weights),
+        ops.apply(x),
+        ops.apply_transpose(stacked),
+    )
     for k, a in enumerate(ops.matrices):
         dense = a.T.toarray() @ np.diag(weights) @ a.toarray()
-        np.testing.assert_allclose(band_to_sparse(ops.gram_band(k, weights)).toarray(), dense)
-        x = rng.standard_normal((n, 2))
-        np.testing.assert_allclose(ops.apply(k, x), a @ x)
-        np.testing.assert_allclose(ops.apply_transpose(k, x), a.T @ x)
+        np.testing.assert_allclose(band_to_sparse(bands[k]).toarray(), dense)
+        np.testing.assert_allclose(images[k], a @ x)
+        np.testing.assert_allclose(transposed[k], a.T @ stacked[k])
+        # One coordinate alone gives the same as its slice of all three.
+        np.testing.assert_array_equal(ops.gram_bands(weights, (k,))[0], bands[k])
+        np.testing.assert_array_equal(ops.apply(x, (k,))[0], images[k])
+        np.testing.assert_array_equal(
+            ops.apply_transpose(stacked[k : k + 1], (k,))[0], transposed[k]
+        )
     np.testing.assert_allclose(
         band_to_sparse(ops.stretch_band).toarray(), (ops.edge.T @ ops.edge).toarray()
     )
