@@ -82,7 +82,7 @@ class NodeAssignment:
         )
         self._nodes = nodes.copy()
         self.labels = labels
-        return labels.copy()
+        return labels
 
 
 @dataclass(frozen=True)
