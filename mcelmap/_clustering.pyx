@@ -2,11 +2,12 @@
 # cython: initializedcheck=False
 """Compiled kernels of the E-step (:mod:`mcelmap.clustering`).
 
-:func:`assign` finds the exact nearest node of every sample, with bounds. Each sample keeps its ``k`` nearest nodes when it was last scanned (its candidates) and a lower
-bound on the distance to every other node: the distance to the (k+1)-th nearest, lowered by the
-largest node shift since. When the nearest candidate is closer than that bound, it is the
-nearest node of all, at the cost of ``k`` distances; otherwise the sample is scanned against
-every node again.
+:func:`assign` finds the exact nearest node of every sample, with bounds. Each sample keeps
+its ``k`` nearest nodes when it was last scanned (its candidates) and a lower bound on the
+distance to every other node: the distance to the (k+1)-th nearest, lowered by the largest
+node shift since. When the nearest candidate is closer than that bound, it is the nearest node
+of all, at the cost of ``k`` distances; otherwise the sample is scanned against every node
+again.
 
 Squared distances are summed dimension by dimension as ``(p_0 - n_0)^2 + (p_1 - n_1)^2 + ...``
 (the module is compiled with ``-ffp-contract=off``, so no fused multiply-add changes the
@@ -127,7 +128,7 @@ def assign(
         raise ValueError("points and nodes differ in dimension")
     if not 0 < k <= min(MAX_CANDIDATES, n_nodes):
         raise ValueError(f"candidates per sample must be in 1..min({MAX_CANDIDATES}, M)")
-    if candidates.shape[0] != n_points or outside.shape[0] != n_points or labels.shape[0] != n_points:
+    if not candidates.shape[0] == outside.shape[0] == labels.shape[0] == n_points:
         raise ValueError("candidates, outside and labels need one row per sample")
     if n_points == 0:
         return 0
@@ -192,7 +193,7 @@ def accumulate(
     if coordinates.shape[0] != 3 or sums.shape[0] != 3 or sums.shape[1] != n_clusters:
         raise ValueError("sums must have shape (3, N * M, d) for coordinates (3, P, d)")
     if sums.shape[2] != n_dims or n_nodes < 1 or n_clusters % n_nodes:
-        raise ValueError("sums and coordinates differ in dimension, or N * M is not a multiple of M")
+        raise ValueError("sums and coordinates differ in dimension, or N * M is no multiple of M")
     with nogil:
         for i in range(n_points):
             key = demo_index[i] * n_nodes + labels[i]
