@@ -13,6 +13,7 @@ equals an exhaustive search.
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,14 +43,12 @@ class NodeAssignment:
 
     Attributes
     ----------
-    labels : (P,) node of each sample at the last :meth:`assign`, or None before it.
     n_scans_ : samples that the last :meth:`assign` compared with every node.
     """
 
     def __init__(self, points: np.ndarray) -> None:
         self.points = np.ascontiguousarray(points, dtype=np.float64)
         self._scale = float(np.abs(self.points).max(initial=0.0))
-        self.labels: np.ndarray | None = None
         self.n_scans_ = 0
         self._nodes: np.ndarray | None = None
         self._candidates = np.empty((0, 0), dtype=np.intp)
@@ -57,10 +56,8 @@ class NodeAssignment:
 
     def copy(self) -> NodeAssignment:
         """An independent assignment with the same state (to warm-start another EM run)."""
-        twin = NodeAssignment.__new__(NodeAssignment)
-        twin.points, twin._scale, twin.n_scans_ = self.points, self._scale, self.n_scans_
-        twin.labels = None if self.labels is None else self.labels.copy()
-        twin._nodes = None if self._nodes is None else self._nodes.copy()
+        twin = copy.copy(self)
+        # The kernel updates only these in place; the rest is replaced, never modified.
         twin._candidates, twin._outside = self._candidates.copy(), self._outside.copy()
         return twin
 
@@ -68,7 +65,7 @@ class NodeAssignment:
         """Assign every sample to its nearest node of ``nodes`` (M, d); returns (P,) labels, a new
         array on every call."""
         nodes = np.ascontiguousarray(nodes, dtype=np.float64)
-        first = self.labels is None or self._nodes.shape != nodes.shape
+        first = self._nodes is None or self._nodes.shape != nodes.shape
         if first:
             k = min(N_CANDIDATES, len(nodes))
             self._candidates = np.empty((len(self.points), k), dtype=np.intp)
@@ -81,7 +78,6 @@ class NodeAssignment:
             self.points, nodes, self._candidates, self._outside, labels, shift, margin, first
         )
         self._nodes = nodes.copy()
-        self.labels = labels
         return labels
 
 

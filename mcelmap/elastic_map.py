@@ -26,7 +26,14 @@ from mcelmap.energies import (
     rib_energy,
 )
 from mcelmap.errors import ConfigurationError, NotFittedError, SingularSystemError
-from mcelmap.problem import ConicSolver, EqualitySolver, NodeOperators, make_solver, node_operators
+from mcelmap.problem import (
+    ALL,
+    ConicSolver,
+    EqualitySolver,
+    NodeOperators,
+    make_solver,
+    node_operators,
+)
 from mcelmap.tuning import (
     minimize_on_simplex,
     scaling_factors,
@@ -70,24 +77,23 @@ class _ClusteredProblem:
     """
 
     def __init__(
-        self, ops: NodeOperators, stats: ClusterStatistics, used: tuple[int, ...] = (0, 1, 2)
+        self, ops: NodeOperators, stats: ClusterStatistics, used: Sequence[int] = ALL
     ) -> None:
-        counts = stats.counts
-        sums = stats.sums
         self.ops = ops
-        self.used = used
+        self.used = list(used)
+        counts = stats.counts
         self.grams = ops.gram_bands(counts**2, used)  # (k, 3, M)
-        self.rhs = ops.apply_transpose(counts[:, None] * sums[list(used)], used)  # (k, M, d)
+        self.rhs = ops.apply_transpose(counts[:, None] * stats.sums[self.used], used)  # (k, M, d)
 
     def band(self, weights: np.ndarray, stretch: float, bend: float) -> np.ndarray:
         return (
-            np.tensordot(weights[list(self.used)], self.grams, axes=1)
+            np.tensordot(weights[self.used], self.grams, axes=1)
             + stretch * self.ops.stretch_band
             + bend * self.ops.bend_band
         )
 
     def rhs_for(self, weights: np.ndarray) -> np.ndarray:
-        return np.tensordot(weights[list(self.used)], self.rhs, axes=1)
+        return np.tensordot(weights[self.used], self.rhs, axes=1)
 
 
 class MCElmap:
@@ -303,8 +309,7 @@ class MCElmap:
         history: list[IterationRecord] = []
         hyper = held
         fixed = self._fixed_weights()
-        # Fixed weights need betas only for the record: they are computed once, at the end.
-        used = (0, 1, 2) if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
+        used = ALL if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
         betas = self.betas_ if held is not None else np.full(3, 1 / 3)
         converged = False
         for iteration in range(1, self.max_iter + 1):
@@ -312,6 +317,7 @@ class MCElmap:
             problem = _ClusteredProblem(ops, stats, used)
             start = nodes
             if held is None:
+                # Fixed weights need betas only for the record: computed once, after the loop.
                 if fixed is None:
                     betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
                 hyper = self._tune(betas, problem, stats, nodes, solver, hyper)

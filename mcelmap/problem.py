@@ -104,7 +104,7 @@ class NodeOperators:
     def apply(self, x: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
         """(k, M, d): ``A_c @ x`` for each coordinate c of ``coordinates`` and x of shape
         (M, d), from the stencils (cheaper than sparse products)."""
-        low, main, up = self._stencil_columns(coordinates)
+        low, main, up = self._stencils(coordinates)[..., None]
         out = main * x
         out[:, 1:] += low[:, 1:] * x[:-1]
         out[:, :-1] += up[:, :-1] * x[1:]
@@ -113,7 +113,7 @@ class NodeOperators:
     def apply_transpose(self, x: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
         """(k, M, d): ``A_c' @ x[i]`` for the i-th coordinate c of ``coordinates``; x is
         (k, M, d)."""
-        low, main, up = self._stencil_columns(coordinates)
+        low, main, up = self._stencils(coordinates)[..., None]
         out = main * x
         out[:, :-1] += low[:, 1:] * x[:, 1:]
         out[:, 1:] += up[:, :-1] * x[:, :-1]
@@ -121,7 +121,7 @@ class NodeOperators:
 
     def gram_bands(self, weights: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
         """(k, 3, M): the band of ``A_c' diag(weights) A_c`` for each coordinate c."""
-        low, main, up = np.moveaxis(self.stencils[list(coordinates)], 1, 0)
+        low, main, up = self._stencils(coordinates)
         band = np.zeros((len(coordinates), 3, self.n_nodes))
         band[:, 2] = weights * main**2
         band[:, 2, 1:] += (weights * up**2)[:, :-1]
@@ -130,9 +130,9 @@ class NodeOperators:
         band[:, 0, 2:] = (weights * low * up)[:, 1:-1]
         return band
 
-    def _stencil_columns(self, coordinates: Sequence[int]) -> np.ndarray:
-        """(3, k, M, 1): sub-, main and super-diagonals of the chosen operators, for (M, d)."""
-        return np.moveaxis(self.stencils[list(coordinates)], 1, 0)[..., None]
+    def _stencils(self, coordinates: Sequence[int]) -> np.ndarray:
+        """(3, k, M): sub-, main and super-diagonals of the chosen operators."""
+        return np.moveaxis(self.stencils[list(coordinates)], 1, 0)
 
 
 @lru_cache(maxsize=16)
