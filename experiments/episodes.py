@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import re
 import time
 from dataclasses import dataclass
 
@@ -24,11 +25,13 @@ log = logging.getLogger(__name__)
 #: Rate of the recorded time series (the control loop runs at 500 Hz).
 RECORD_RATE_HZ = 50.0
 GEOM_KINDS = {"box", "capsule", "cylinder", "sphere", "ellipsoid", "plane"}
+_ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
 JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 
 BASE_COLUMNS = (
-    "skill", "config", "method", "train_users", "test_user", "demo", "start_pose", "mode",
-    "seed", "success", "reason", "completed", "tracking_rms", "tracking_max",
+    "skill", "config", "group", "start_group", "method", "params", "train_users", "test_user",
+    "demo", "start_pose", "mode", "seed", "success", "reason", "completed", "tracking_rms",
+    "tracking_max",
     "unwanted_contacts", "ik_failures", "ik_fallbacks", "joint_limit_hits", "physics_warnings",
     "start_converged", "fit_seconds", "episode_seconds", "sim_time",
 )  # fmt: skip
@@ -55,6 +58,11 @@ class EpisodeSpec:
     the time bases (T,) s of the learned demonstrations; ``quats`` (T_raw, 4) the test
     demonstration's raw end-effector quaternions (x, y, z, w) or None for tool-down;
     ``demonstration`` (T, 3) m the test demonstration itself (drawn in the recording).
+    ``method`` is the method's canonical spec (``name`` or ``name:key=value,...``) and
+    ``params`` its parameters as JSON. ``group`` is the training grouping (``"start"``: one
+    model per configuration and start pose; ``"placement"``: one per configuration; ``""``
+    outside the RAIL job) and ``start_group`` the start pose the model was fitted to, or
+    ``"all"`` for a model over every start.
     """
 
     skill: str
@@ -74,11 +82,18 @@ class EpisodeSpec:
     record: bool
     fit_seconds: float
     seed: int
+    group: str = ""
+    start_group: str = "all"
+    params: str = "{}"
 
     @property
     def entity_path(self) -> str:
+        """``<skill>[/<group>]/config_<c>/<method>/user_<u>/demo_<d>``; the characters of a
+        method spec that an entity path cannot hold (``:``, ``=``, ``,`` ...) become ``_``."""
+        method = _ENTITY_UNSAFE.sub("_", self.method)
+        group = f"{self.group}/" if self.group else ""
         return (
-            f"{self.skill}/config_{self.config}/{self.method}/user_{self.test_user}/"
+            f"{self.skill}/{group}config_{self.config}/{method}/user_{self.test_user}/"
             f"demo_{self.demo}"
         )
 
@@ -154,7 +169,10 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
     row = {
         "skill": spec.skill,
         "config": spec.config,
+        "group": spec.group,
+        "start_group": spec.start_group,
         "method": spec.method,
+        "params": spec.params,
         "train_users": " ".join(map(str, spec.train_users)),
         "test_user": spec.test_user,
         "demo": spec.demo,

@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from experiments.cli import MethodSpec  # noqa: E402
 from experiments.data.lasa import load_shape, paper_constraints  # noqa: E402
 from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
 from experiments.episodes import EpisodeOutcome, EpisodeSpec, result_columns, run_spec  # noqa: E402
@@ -44,7 +45,7 @@ LETTER_CENTRE = np.array([0.63, -0.18])
 PEN_HEIGHT = 0.005
 LETTER_DURATION = 8.0
 BOARD_POSE = np.array([*REFERENCE_OBJECT_POSITIONS["WRITING"][0], 0.0, 0.0, 0.0, 1.0])
-DEFAULT_METHODS = ("mc-elmap", "cartesian")
+DEFAULT_METHODS = (MethodSpec("mc-elmap"), MethodSpec("cartesian"))
 METRIC_COLUMNS = ("ink_frechet_mm", "ink_angular", "ink_jerk", "pen_on_fraction")
 
 
@@ -90,11 +91,13 @@ def run_letter(options) -> int:
     specs = []
     for method in methods:
         started = time.perf_counter()
-        model = make_method(method, n_nodes=100, seed=options.seed).fit(demos)
+        model = make_method(method.name, n_nodes=100, seed=options.seed, params=method.kwargs)
+        model.fit(demos)
         path = model.reproduce(constraints)
         specs.append(
             EpisodeSpec(
-                skill="write", config=0, method=method, train_users=(), test_user=0, demo=0,
+                skill="write", config=0, method=method.spec, params=method.params_json,
+                train_users=(), test_user=0, demo=0,
                 start_pose=0, path=path, obj=BOARD_POSE, demo_times=(times,), quats=None,
                 demonstration=demos[0], mode=options.mode, short=options.smoke,
                 record=options.record is not None,

@@ -5,14 +5,34 @@
 ``python -m experiments.rail download [--dest DIR]``            (fetch the data, verified)
 ``python -m experiments.rail summary``                          (reports/rail/README.md)
 
-For each task configuration of the skill, each method is fitted to that configuration's
-demonstrations by the ``--users``; then for every demonstration of the ``--test-users`` in
-that configuration it reproduces the skill with the initial node at the demonstration's start
-and the final node at its end (as the paper does). A test user whose demonstrations were not
-learned from gets its goal from the scene instead: the learned demonstrations' mean end point
-relative to their object, placed at this scene's object. Each reproduction is time-
-parametrised (duration and speed profile of the learned demonstrations), tracked on the
-simulated UR5e in the scene built from that demonstration's object pose, and scored.
+Training groups (``--group``): each user demonstrates every skill but WRITING from three start
+poses (``start_pose = demo // 2``) at two object placements (task configurations,
+``configuration = demo % 2``).
+
+* ``start`` (default, the paper's protocol): one model per placement and start pose, fitted
+  to the ``--users``' demonstrations from that start at that placement.
+* ``placement``: one model per placement over all three start poses (a harder
+  generalisation: one path shape has to serve starts 20 cm or more apart).
+* ``both``: the two, side by side in one results.csv and report.
+
+WRITING has one placement, and each of its demonstrations starts at its own point, 3-4 cm from
+the others on the board: a model per start would learn from one demonstration per user, so
+both groupings fit one model over all its demonstrations (``start_group`` ``all``).
+
+Each method is fitted per group; then for every demonstration of the ``--test-users`` in that
+group it reproduces the skill with the initial node at the demonstration's start and the final
+node at its end (as the paper does). A test user whose demonstrations were not learned from
+(not in ``--users``) is reproduced by the model of its own placement and start pose; its goal
+comes from the scene: the learned demonstrations' mean end point relative to their object,
+placed at this scene's object. Each reproduction is time-parametrised (duration and speed
+profile of the learned demonstrations), tracked on the simulated UR5e in the scene built from
+that demonstration's object pose, and scored.
+
+Methods (``--method``): comma-separated names, each optionally with constructor parameters,
+e.g. ``--method 'mc-elmap:stretch_gain=1,n_nodes=150,cartesian,mccb:n_components=3'`` (an
+item ``key=value`` belongs to the method before it; grammar in :mod:`experiments.cli`); an
+``n_nodes`` parameter overrides the job's :data:`N_NODES`. results.csv gives each row's
+canonical spec (``method``, sorted keys) and its parameters as JSON (``params``).
 
 Episodes run in parallel processes; each finished episode is appended to ``results.csv`` at
 once, so an interrupted run keeps what it finished. ``README.md`` and the figures are written
@@ -35,17 +55,24 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from experiments.cli import parse_names
+from experiments.cli import MethodSpec, parse_method_specs
 from experiments.data import rail as rail_data
 from experiments.episodes import EpisodeOutcome, EpisodeSpec, result_columns, run_spec
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, make_method
+from mcelmap.errors import ConfigurationError
 
 log = logging.getLogger(__name__)
 
 SKILLS = {"press": "PRESSING", "push": "PUSHING", "reach": "REACHING", "write": "WRITING"}
 N_NODES = 100
 SMOKE_EPISODES = 2
+#: The training groupings (``--group``), in report order.
+GROUPINGS = ("start", "placement")
+#: Skills whose start poses are pooled in the ``start`` grouping (see the module doc).
+POOLED_START_SKILLS = frozenset({"write"})
+#: The ``start_group`` of a model fitted over every start pose.
+ALL_STARTS = "all"
 
 
 @dataclass(frozen=True)
@@ -53,7 +80,7 @@ class JobOptions:
     """What one invocation of the job runs (parsed from the command line)."""
 
     skill: str
-    methods: tuple[str, ...]
+    methods: tuple[MethodSpec, ...]
     configs: tuple[int, ...] | None
     users: tuple[int, ...] | None
     test_users: tuple[int, ...] | None
@@ -67,6 +94,7 @@ class JobOptions:
     orientation: str
     letter: str | None = None
     methods_given: bool = True
+    groupings: tuple[str, ...] = ("start",)
 
 
 def parse_ids(text: str | None, flag: str) -> tuple[int, ...] | None:
@@ -82,10 +110,26 @@ def parse_ids(text: str | None, flag: str) -> tuple[int, ...] | None:
     return ids
 
 
-def parse_methods(text: str) -> tuple[str, ...]:
-    if text == "all":
-        return ALL_METHODS
-    return parse_names(text, ALL_METHODS, "--method")
+def parse_methods(text: str) -> tuple[MethodSpec, ...]:
+    """``--method`` text -> method specs (``all`` is every method); bad input exits (code 2)."""
+    return parse_method_specs(text, "--method", ALL_METHODS)
+
+
+def training_groups(
+    skill: str, demos: Sequence[rail_data.Demonstration], grouping: str
+) -> dict[tuple[int, str], list[rail_data.Demonstration]]:
+    """The demonstrations each model learns from (and is tested on), keyed by (configuration,
+    start group), keys ascending, order kept. ``grouping="start"``: start group
+    ``str(start_pose)``, except for :data:`POOLED_START_SKILLS`; ``"placement"`` (and the
+    pooled skills): :data:`ALL_STARTS`."""
+    if grouping not in GROUPINGS:
+        raise ValueError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
+    per_start = grouping == "start" and skill not in POOLED_START_SKILLS
+    groups: dict[tuple[int, str], list[rail_data.Demonstration]] = {}
+    for demo in demos:
+        start = str(demo.start_pose) if per_start else ALL_STARTS
+        groups.setdefault((demo.configuration, start), []).append(demo)
+    return dict(sorted(groups.items()))
 
 
 def scene_goal(train: Sequence[rail_data.Demonstration], demo: rail_data.Demonstration):
@@ -98,61 +142,78 @@ def scene_goal(train: Sequence[rail_data.Demonstration], demo: rail_data.Demonst
 def plan_episodes(
     options: JobOptions, demos: list[rail_data.Demonstration]
 ) -> tuple[list[EpisodeSpec], dict]:
-    """Fit each method per configuration and reproduce from each test demonstration's start."""
+    """Fit each method per training group and reproduce from each test demonstration's start.
+
+    Returns the episodes and the fits, keyed by (grouping, configuration, start group, method
+    spec): ``{"model", "train", "seconds", "params"}``.
+    """
     train_users = set(options.users) if options.users else {d.user for d in demos}
     test_users = set(options.test_users) if options.test_users else train_users
-    groups = rail_data.configurations(demos)
+    configs = sorted({d.configuration for d in demos})
     if options.configs is not None:
-        missing = sorted(set(options.configs) - set(groups))
+        missing = sorted(set(options.configs) - set(configs))
         if missing:
             raise SystemExit(
-                f"error: --config {missing}: {SKILLS[options.skill]} has configurations "
-                f"{sorted(groups)}"
+                f"error: --config {missing}: {SKILLS[options.skill]} has configurations {configs}"
             )
-        groups = {c: groups[c] for c in options.configs}
+        configs = sorted(options.configs)
     elif options.smoke:
-        first = min(groups)
-        groups = {first: groups[first]}
+        configs = configs[:1]
     specs, fits = [], {}
-    for config, group in groups.items():
-        train = [d for d in group if d.user in train_users]
-        tests = [d for d in group if d.user in test_users]
-        if not train:
-            raise SystemExit(f"error: no demonstrations of users {sorted(train_users)} in "
-                             f"configuration {config}")  # fmt: skip
+    for grouping in options.groupings:
+        groups = {
+            key: group
+            for key, group in training_groups(options.skill, demos, grouping).items()
+            if key[0] in configs
+        }
         if options.smoke:
-            tests = tests[:SMOKE_EPISODES]
-        for method in options.methods:
-            start = time.perf_counter()
-            model = make_method(method, n_nodes=N_NODES, seed=options.seed).fit(
-                [d.pos for d in train]
-            )
-            fit_seconds = time.perf_counter() - start
-            fits[config, method] = {"model": model, "train": train, "seconds": fit_seconds}
-            for demo in tests:
-                goal = demo.pos[-1] if demo.user in train_users else scene_goal(train, demo)
-                path = model.reproduce([Constraint(0, demo.pos[0]), Constraint(-1, goal)])
-                specs.append(
-                    EpisodeSpec(
-                        skill=options.skill,
-                        config=config,
-                        method=method,
-                        train_users=tuple(sorted(train_users)),
-                        test_user=demo.user,
-                        demo=demo.demo,
-                        start_pose=demo.start_pose,
-                        path=path,
-                        obj=demo.obj,
-                        demo_times=tuple(d.time for d in train),
-                        quats=demo.raw_quat if options.orientation == "demo" else None,
-                        demonstration=demo.pos,
-                        mode=options.mode,
-                        short=options.smoke,
-                        record=options.record is not None,
-                        fit_seconds=fit_seconds,
-                        seed=options.seed,
+            groups = dict(list(groups.items())[:1])
+        for (config, start_group), group in groups.items():
+            train = [d for d in group if d.user in train_users]
+            tests = [d for d in group if d.user in test_users]
+            if not train:
+                where = "" if start_group == ALL_STARTS else f", start pose {start_group}"
+                raise SystemExit(f"error: no demonstrations of users {sorted(train_users)} in "
+                                 f"configuration {config}{where}")  # fmt: skip
+            if options.smoke:
+                tests = tests[:SMOKE_EPISODES]
+            for method in options.methods:
+                start = time.perf_counter()
+                model = make_method(
+                    method.name, n_nodes=N_NODES, seed=options.seed, params=method.kwargs
+                ).fit([d.pos for d in train])
+                fit_seconds = time.perf_counter() - start
+                fits[grouping, config, start_group, method.spec] = {
+                    "model": model, "train": train, "seconds": fit_seconds,
+                    "params": method.kwargs,
+                }  # fmt: skip
+                for demo in tests:
+                    goal = demo.pos[-1] if demo.user in train_users else scene_goal(train, demo)
+                    path = model.reproduce([Constraint(0, demo.pos[0]), Constraint(-1, goal)])
+                    specs.append(
+                        EpisodeSpec(
+                            skill=options.skill,
+                            config=config,
+                            method=method.spec,
+                            train_users=tuple(sorted(train_users)),
+                            test_user=demo.user,
+                            demo=demo.demo,
+                            start_pose=demo.start_pose,
+                            path=path,
+                            obj=demo.obj,
+                            demo_times=tuple(d.time for d in train),
+                            quats=demo.raw_quat if options.orientation == "demo" else None,
+                            demonstration=demo.pos,
+                            mode=options.mode,
+                            short=options.smoke,
+                            record=options.record is not None,
+                            fit_seconds=fit_seconds,
+                            seed=options.seed,
+                            group=grouping,
+                            start_group=start_group,
+                            params=method.params_json,
+                        )
                     )
-                )
     return specs, fits
 
 
@@ -233,8 +294,22 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     parser.add_argument("--skill", required=True, choices=sorted(SKILLS))
-    parser.add_argument("--method", help=f"all, or comma-separated of: {', '.join(ALL_METHODS)} "
-                        "(default mc-elmap; with --letter mc-elmap,cartesian)")  # fmt: skip
+    parser.add_argument(
+        "--method",
+        metavar="SPEC",
+        help=f"all, or comma-separated methods of: {', '.join(ALL_METHODS)}; each may take "
+        "constructor parameters, e.g. 'mc-elmap:stretch_gain=1,n_nodes=150,cartesian' (an "
+        "item key=value belongs to the method before it; values are Python literals) "
+        "(default mc-elmap; with --letter mc-elmap,cartesian)",
+    )
+    parser.add_argument(
+        "--group",
+        default="start",
+        choices=(*GROUPINGS, "both"),
+        help="training groups: start (default, the paper's protocol): one model per object "
+        "placement and start pose; placement: one model per placement over all three starts; "
+        "both: the two side by side (WRITING: one model over all its demonstrations)",
+    )
     parser.add_argument("--config", default="all",
                         help="task configuration: 0, 1 or all (default)")  # fmt: skip
     parser.add_argument("--users", help="users to learn from, e.g. 1,2,3 (default: all)")
@@ -250,7 +325,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--smoke",
         action="store_true",
-        help=f"one configuration, {SMOKE_EPISODES} start poses, short (for CI)",
+        help=f"the first training group only, {SMOKE_EPISODES} of its demonstrations, short "
+        "(for CI)",
     )
     parser.add_argument("--mode", default="dynamic", choices=("dynamic", "kinematic"))
     parser.add_argument("--orientation", default="down", choices=("down", "demo"),
@@ -279,7 +355,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out or Path("reports/rail") / (f"write_{args.letter}" if args.letter else args.skill)
     options = JobOptions(
         skill=args.skill,
-        methods=parse_methods(args.method or "mc-elmap"),
+        methods=parse_methods("mc-elmap" if args.method is None else args.method),
+        groupings=GROUPINGS if args.group == "both" else (args.group,),
         methods_given=args.method is not None,
         configs=configs,
         users=parse_ids(args.users, "--users"),
@@ -300,6 +377,9 @@ def main(argv: list[str] | None = None) -> int:
 
             return run_letter(options)
         return run_job(options)
+    except ConfigurationError as exc:  # a parameter value only the fit could check
+        print(f"error: --method: {exc}", file=sys.stderr)
+        return 2
     except rail_data.RailDataError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1

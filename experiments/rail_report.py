@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import csv
+import inspect
+import json
 import shlex
 import sys
 from collections import defaultdict
@@ -25,11 +27,58 @@ SKILL_SIGNALS = {
 }
 
 
-def _groups(outcomes: list[EpisodeOutcome]) -> dict[tuple[str, int], list[EpisodeOutcome]]:
-    groups: dict[tuple[str, int], list[EpisodeOutcome]] = defaultdict(list)
+#: Training groupings (``--group`` of :mod:`experiments.rail`) in report order, with the words
+#: the tables and panel titles use; ``""`` is a run without groupings (older results, letters).
+GROUPINGS = ("start", "placement", "")
+GROUP_TITLES = {
+    "start": "per start pose",
+    "placement": "per placement",
+    "": "",
+}
+GROUP_HEADINGS = {
+    "start": "One model per placement and start pose (`--group start`, the paper's protocol)",
+    "placement": "One model per placement over all start poses (`--group placement`)",
+    "": "Results",
+}
+
+
+def _group_rank(group: str) -> int:
+    return GROUPINGS.index(group) if group in GROUPINGS else len(GROUPINGS)
+
+
+def _row_group(row: dict) -> str:
+    return str(row.get("group") or "")
+
+
+def _groups(
+    outcomes: list[EpisodeOutcome],
+) -> dict[tuple[str, str, int], list[EpisodeOutcome]]:
+    """The outcomes per panel: (grouping, method spec, configuration), in report order."""
+    groups: dict[tuple[str, str, int], list[EpisodeOutcome]] = defaultdict(list)
     for outcome in outcomes:
-        groups[outcome.row["method"], int(outcome.row["config"])].append(outcome)
-    return dict(sorted(groups.items()))
+        row = outcome.row
+        groups[_row_group(row), row["method"], int(row["config"])].append(outcome)
+    return dict(sorted(groups.items(), key=lambda kv: (_group_rank(kv[0][0]), *kv[0][1:])))
+
+
+def _panel_title(group: str, method: str, config: int, fits: dict | None = None) -> str:
+    """``method`` over ``configuration c, <grouping>`` (two lines: specs can be long)."""
+    where = f"configuration {config}"
+    starts = sorted({s for (g, c, s, m) in fits or {} if (g, c, m) == (group, config, method)})
+    if group == "start" and starts == ["all"]:
+        where += ", one model over all starts"
+    elif group == "start" and starts:
+        where += f", per start pose ({'start' if len(starts) == 1 else 'starts'} "
+        where += f"{', '.join(starts)})"
+    elif group:
+        where += f", {GROUP_TITLES.get(group, group)}"
+    return f"{method}\n{where}"
+
+
+def _pooled_starts(fits: dict, group: str) -> bool:
+    """Whether every model of ``group`` was fitted over all start poses (WRITING)."""
+    starts = {s for (g, _, s, _) in fits if g == group}
+    return bool(starts) and starts == {"all"}
 
 
 def _mean(values) -> float:
@@ -37,15 +86,22 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
-def summary_rows(outcomes: list[EpisodeOutcome]) -> list[dict]:
+def _success(rows: list[dict]) -> str:
+    return f"{sum(str(x['success']) == 'True' for x in rows)}/{len(rows)}"
+
+
+def summary_rows(outcomes: list[EpisodeOutcome], with_group: bool = True) -> list[dict]:
+    """One row per (grouping, method, configuration): success, tracking, contacts, task."""
     rows = []
-    for (method, config), group in _groups(outcomes).items():
-        r = [o.row for o in group]
-        entry = {
+    for (group, method, config), members in _groups(outcomes).items():
+        r = [o.row for o in members]
+        entry = {"group": group} if with_group else {}
+        entry |= {
             "method": method,
             "config": config,
+            "models": len({x.get("start_group", "all") for x in r}),
             "episodes": len(r),
-            "success": f"{sum(bool(x['success']) for x in r)}/{len(r)}",
+            "success": _success(r),
             "failed": sum(bool(x["reason"]) for x in r),
             "tracking RMS (mm)": f"{1e3 * _mean(x['tracking_rms'] for x in r):.2f}",
             "tracking max (mm)": f"{1e3 * _mean(x['tracking_max'] for x in r):.2f}",
@@ -63,6 +119,29 @@ def summary_rows(outcomes: list[EpisodeOutcome]) -> list[dict]:
     return rows
 
 
+def success_rows(rows: list[dict]) -> list[dict]:
+    """Success per method with the groupings side by side: per configuration and in total.
+
+    ``rows`` are results.csv rows (or outcome rows) of one skill, any mix of groupings."""
+    groups = sorted({_row_group(r) for r in rows}, key=_group_rank)
+    configs = sorted({int(r["config"]) for r in rows})
+    cells: dict[tuple[str, str, int | None], list[dict]] = defaultdict(list)
+    for r in rows:
+        for config in (int(r["config"]), None):
+            cells[r["method"], _row_group(r), config].append(r)
+    table = []
+    for method in sorted({r["method"] for r in rows}):
+        entry = {"method": method}
+        for group in groups:
+            label = GROUP_TITLES.get(group, group) or "success"
+            columns = [(f"{label}, config {c}", c) for c in configs] if len(configs) > 1 else []
+            for name, config in [*columns, (label if len(configs) == 1 else f"{label}, all", None)]:
+                members = cells.get((method, group, config), [])
+                entry[name] = _success(members) if members else ""
+        table.append(entry)
+    return table
+
+
 def markdown_table(rows: list[dict]) -> str:
     if not rows:
         return "(no episodes)"
@@ -73,7 +152,8 @@ def markdown_table(rows: list[dict]) -> str:
 
 
 def summary_table(outcomes: list[EpisodeOutcome]) -> str:
-    """The end-of-run table: success, presses, tracking error, contacts per method/config."""
+    """The end-of-run table: success, presses, tracking error, contacts per grouping, method
+    and configuration."""
     return markdown_table(summary_rows(outcomes))
 
 
@@ -81,8 +161,9 @@ def write_sorted_csv(outcomes: list[EpisodeOutcome], skill: str, path: Path) -> 
     """Rewrite ``results.csv`` in a stable order, atomically (temporary file, rename)."""
     rows = sorted(
         (o.row for o in outcomes),
-        key=lambda r: (r["method"], r["config"], r["test_user"], r["demo"]),
-    )
+        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["config"],
+                       str(r.get("start_group", "")), r["test_user"], r["demo"]),
+    )  # fmt: skip
     write_csv_atomically(path, result_columns(skill), rows)
 
 
@@ -98,18 +179,29 @@ def _panel_grid(n_panels: int, size: tuple[float, float], projection: str | None
     return fig, axes
 
 
+def _learned(fits: dict, group: str, method: str, config: int) -> list:
+    """The demonstrations the models of one panel learned from (all its start groups)."""
+    return [
+        demo
+        for (g, c, _, m), fit in sorted(fits.items())
+        if (g, m, c) == (group, method, config)
+        for demo in fit["train"]
+    ]
+
+
 def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
-    """One 3D panel per (method, configuration): demonstrations, planned and executed paths."""
+    """One 3D panel per (grouping, method, configuration): demonstrations, planned and executed
+    paths."""
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 4.0), projection="3d")
-    for ax, ((method, config), group) in zip(axes, groups.items(), strict=True):
-        for demo in fits[config, method]["train"]:
+    for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+        for demo in _learned(fits, group, method, config):
             ax.plot(*demo.pos.T, color="0.8", lw=0.6)
-        for outcome in group:
+        for outcome in members:
             ax.plot(*outcome.path.T, color="tab:blue", lw=1.0)
             if "tip" in outcome.series:
                 ax.plot(*outcome.series["tip"].T, color="tab:red", lw=0.6, ls=":")
-        ax.set_title(f"{method}, configuration {config}", fontsize=9)
+        ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.tick_params(labelsize=6)
     handles = [
         plt.Line2D([], [], color="0.8", label="demonstrations (learned)"),
@@ -122,13 +214,13 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path) -> None:
-    """One panel per (method, configuration): the task signal of every episode over time."""
+def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path, fits=None) -> None:
+    """One panel per (grouping, method, configuration): the task signal of every episode."""
     key, label, scale = SKILL_SIGNALS[skill]
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 3.0))
-    for ax, ((method, config), group) in zip(axes, groups.items(), strict=True):
-        for outcome in group:
+    for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+        for outcome in members:
             series = outcome.series
             if key not in series:
                 continue
@@ -138,7 +230,7 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path) -> None
             elif skill == "press":
                 values = values.max(axis=1) if values.ndim == 2 else values
             ax.plot(series["time"], scale * values, lw=0.8)
-        ax.set_title(f"{method}, configuration {config}", fontsize=9)
+        ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.set_xlabel("time (s)", fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
@@ -149,41 +241,49 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path) -> None
 
 
 def plot_success(outcomes: list[EpisodeOutcome], path: Path) -> None:
-    """Success rate per method, one bar per configuration."""
+    """Success rate per method, one bar per configuration; one panel per grouping, side by
+    side."""
     groups = _groups(outcomes)
-    methods = sorted({m for m, _ in groups})
-    configs = sorted({c for _, c in groups})
+    groupings = sorted({g for g, _, _ in groups}, key=_group_rank)
+    methods = sorted({m for _, m, _ in groups})
+    configs = sorted({c for _, _, c in groups})
     width = 0.8 / len(configs)
-    fig, ax = plt.subplots(figsize=(max(5.0, 0.8 * len(methods)), 3.8))
-    for k, config in enumerate(configs):
-        rates = [
-            np.mean([bool(o.row["success"]) for o in groups[m, config]])
-            if (m, config) in groups
-            else 0.0
-            for m in methods
-        ]
-        ax.bar(np.arange(len(methods)) + k * width, rates, width, label=f"configuration {config}")
-    ax.set_xticks(np.arange(len(methods)) + 0.4 - width / 2, methods, rotation=45, ha="right")
-    ax.set_ylim(0, 1)
-    ax.set_ylabel("success rate")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
+    panel_width = max(5.0, 0.8 * len(methods))
+    fig, axes = plt.subplots(1, len(groupings), figsize=(panel_width * len(groupings), 4.2),
+                             sharey=True, squeeze=False)  # fmt: skip
+    for ax, grouping in zip(axes[0], groupings, strict=True):
+        for k, config in enumerate(configs):
+            rates = [
+                np.mean([bool(o.row["success"]) for o in groups[grouping, m, config]])
+                if (grouping, m, config) in groups
+                else 0.0
+                for m in methods
+            ]
+            ax.bar(np.arange(len(methods)) + k * width, rates, width,
+                   label=f"configuration {config}")  # fmt: skip
+        ax.set_xticks(np.arange(len(methods)) + 0.4 - width / 2, methods, rotation=45, ha="right",
+                      fontsize=7)  # fmt: skip
+        ax.set_ylim(0, 1)
+        ax.set_title(GROUP_TITLES.get(grouping, grouping) or "success", fontsize=9)
+        ax.grid(axis="y", alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0][0].set_ylabel("success rate")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
-def plot_ink(outcomes: list[EpisodeOutcome], path: Path) -> None:
-    """One panel per (method, configuration): the test demonstrations and the ink traces."""
+def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
+    """One panel per (grouping, method, configuration): the test demonstrations and the ink."""
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.0, 4.0))
-    for ax, ((method, config), group) in zip(axes, groups.items(), strict=True):
-        for outcome in group:
+    for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+        for outcome in members:
             ax.plot(*outcome.demonstration[:, :2].T, color="0.8", lw=0.8)
             ink = outcome.series.get("ink")
             if ink is not None and len(ink):
                 ax.plot(*np.asarray(ink)[:, :2].T, ".", color="tab:red", ms=0.8)
-        ax.set_title(f"{method}, configuration {config}", fontsize=9)
+        ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)", fontsize=8)
         ax.set_ylabel("y (m)", fontsize=8)
@@ -193,27 +293,103 @@ def plot_ink(outcomes: list[EpisodeOutcome], path: Path) -> None:
     plt.close(fig)
 
 
+def _changed_parameters(model: object) -> str:
+    """The constructor arguments of ``model`` that differ from its class's defaults."""
+    try:
+        parameters = inspect.signature(type(model)).parameters
+    except (TypeError, ValueError):  # a class without a Python signature
+        return ""
+    changed = []
+    for name, param in parameters.items():
+        if not hasattr(model, name):
+            continue
+        value = getattr(model, name)
+        same = param.default is not inspect.Parameter.empty and _equal(value, param.default)
+        if not same:
+            changed.append(f"{name}={value!r}")
+    return ", ".join(changed)
+
+
+def _equal(a: object, b: object) -> bool:
+    try:
+        return bool(np.array_equal(a, b)) if type(a) is type(b) else False
+    except Exception:  # noqa: BLE001 - anything incomparable counts as changed
+        return False
+
+
+def method_rows(fits: dict) -> list[dict]:
+    """One row per method spec of the run: its class, the parameters given, and every
+    constructor argument that differs from the class's default (the name's preset included)."""
+    rows, seen = [], set()
+    for (_, _, _, spec), fit in sorted(fits.items(), key=lambda kv: kv[0][3]):
+        if spec in seen:
+            continue
+        seen.add(spec)
+        model = fit["model"]
+        rows.append({
+            "method": spec,
+            "class": type(model).__name__,
+            "params": json.dumps(fit.get("params") or {}, sort_keys=True, default=repr),
+            "constructor (non-default)": f"`{type(model).__name__}({_changed_parameters(model)})`",
+        })  # fmt: skip
+    return rows
+
+
+def _grouping_text(options, fits: dict) -> str:
+    from experiments.rail import POOLED_START_SKILLS
+
+    groupings = getattr(options, "groupings", ("start",))
+    lines = []
+    for grouping in groupings:
+        if options.skill in POOLED_START_SKILLS:
+            lines.append(
+                f"- `--group {grouping}`: the demonstrations of this skill start 3-4 cm apart on "
+                "one board (one placement), so one model is fitted over all of them (start "
+                "group `all`), the same for either grouping."
+            )
+        elif grouping == "start":
+            lines.append(
+                "- `--group start` (the paper's protocol): one model per task configuration "
+                "(object placement) and start pose, fitted to the training users' "
+                "demonstrations from that start; each test demonstration is reproduced by the "
+                "model of its own placement and start pose."
+            )
+        else:
+            lines.append(
+                "- `--group placement`: one model per task configuration over the "
+                "demonstrations from all three start poses (a harder generalisation: one model "
+                "serves starts 20 cm or more apart)."
+            )
+    return "\n".join(lines)
+
+
 def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: float) -> None:
     out = options.out
     write_sorted_csv(outcomes, options.skill, out / "results.csv")
-    figures = ["paths.png", "signals.png", "success.png"]
+    figures = ["success.png", "paths.png", "signals.png"]
     plot_paths(outcomes, fits, out / "paths.png")
-    plot_signals(outcomes, options.skill, out / "signals.png")
+    plot_signals(outcomes, options.skill, out / "signals.png", fits)
     plot_success(outcomes, out / "success.png")
     if options.skill == "write":
-        plot_ink(outcomes, out / "ink.png")
+        plot_ink(outcomes, out / "ink.png", fits)
         figures.append("ink.png")
     fit_rows = [
-        {"method": m, "config": c, "demonstrations": len(v["train"]),
-         "fit seconds": f"{v['seconds']:.3f}",
+        {"group": g, "method": m, "config": c, "start pose": s,
+         "demonstrations": len(v["train"]), "fit seconds": f"{v['seconds']:.3f}",
          "weights": " ".join(f"{w:.3f}" for w in getattr(v["model"], "weights_", []))}
-        for (c, m), v in sorted(fits.items())
+        for (g, c, s, m), v in sorted(fits.items(), key=lambda kv: (_group_rank(kv[0][0]),
+                                                                    kv[0][3], *kv[0][1:3]))
     ]  # fmt: skip
-    failures = [o.row for o in outcomes if o.row["reason"]]
+    failures = sorted(
+        (o.row for o in outcomes if o.row["reason"]),
+        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["config"], r["test_user"],
+                       r["demo"]),
+    )  # fmt: skip
     failure_text = (
         "\n".join(
-            f"- {r['method']}, configuration {r['config']}, user {r['test_user']} demo "
-            f"{r['demo']}: {r['reason']}"
+            f"- {r['method']}, {GROUP_TITLES.get(_row_group(r), '') or 'model'} "
+            f"(configuration {r['config']}, start group {r.get('start_group', 'all')}), user "
+            f"{r['test_user']} demo {r['demo']}: {r['reason']}"
             for r in failures
         )
         if failures
@@ -225,19 +401,42 @@ def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: f
         if options.record
         else ""
     )
+    by_grouping: dict[str, list[EpisodeOutcome]] = defaultdict(list)
+    for outcome in outcomes:
+        by_grouping[_row_group(outcome.row)].append(outcome)
+    summaries = "\n\n".join(
+        f"### {GROUP_HEADINGS.get(g, g)}\n\n"
+        + markdown_table(summary_rows(by_grouping[g], with_group=False))
+        for g in sorted(by_grouping, key=_group_rank)
+    )
     text = (
         f"""# RAIL {options.skill}
 
 Rebuilt by `{command}` ({len(outcomes)} episodes, {elapsed:.0f} s wall time, {options.jobs}
-processes, {options.mode} simulation). Each method is fitted per task configuration to the
+processes, {options.mode} simulation). Each method is fitted per training group to the
 demonstrations of the training users; each episode reproduces one test demonstration from its
 start to its end (the paper's constraints), tracked on the simulated UR5e in the scene built
 from that demonstration's object pose. Per-episode rows (lengths in m, forces in N, times in s)
-are in `results.csv`.
+are in `results.csv`; its `group` and `start_group` columns say which model (grouping, start
+pose or `all`) reproduced each episode, `method` the method's spec and `params` its parameters.
+
+Training groups:
+
+{_grouping_text(options, fits)}
 {record}
+## Success
+
+Successful episodes per method, the groupings side by side.
+
+{markdown_table(success_rows([o.row for o in outcomes]))}
+
 ## Summary
 
-{summary_table(outcomes)}
+{summaries}
+
+## Methods
+
+{markdown_table(method_rows(fits))}
 
 ## Fits
 
@@ -258,31 +457,41 @@ are in `results.csv`.
 
 def write_index(root: Path) -> Path:
     """``root/README.md``: the success of every method on every skill found under ``root``
-    (one ``<skill>/results.csv`` per skill run), with links to the per-skill reports."""
+    (one ``<skill>/results.csv`` per skill run), one column per skill and training grouping,
+    with links to the per-skill reports."""
     skills = sorted(p.parent.name for p in root.glob("*/results.csv"))
     if not skills:
         raise FileNotFoundError(f"{root}: no <skill>/results.csv to summarise")
     success: dict[str, dict[str, str]] = defaultdict(dict)
+    columns: list[str] = []
     for skill in skills:
         with open(root / skill / "results.csv", newline="") as handle:
             rows = list(csv.DictReader(handle))
-        by_method: dict[str, list[dict]] = defaultdict(list)
+        cells: dict[tuple[str, str], list[dict]] = defaultdict(list)
         for row in rows:
-            by_method[row["method"]].append(row)
-        for method, group in by_method.items():
-            ok = sum(r["success"] == "True" for r in group)
-            stopped = sum(bool(r["reason"]) for r in group)
-            note = f" ({stopped} stopped)" if stopped else ""
-            success[method][skill] = f"{ok}/{len(group)}{note}"
+            cells[_row_group(row), row["method"]].append(row)
+        for group in sorted({g for g, _ in cells}, key=_group_rank):
+            column = f"{skill} ({GROUP_TITLES.get(group, group)})" if group else skill
+            columns.append(column)
+            for (g, method), group_rows in cells.items():
+                if g != group:
+                    continue
+                ok = sum(r["success"] == "True" for r in group_rows)
+                stopped = sum(bool(r["reason"]) for r in group_rows)
+                note = f" ({stopped} stopped)" if stopped else ""
+                success[method][column] = f"{ok}/{len(group_rows)}{note}"
     table = markdown_table(
-        [{"method": m, **{s: success[m].get(s, "") for s in skills}} for m in sorted(success)]
+        [{"method": m, **{c: success[m].get(c, "") for c in columns}} for m in sorted(success)]
     )
     links = "\n".join(f"- [{s}]({s}/README.md)" for s in skills)
     path = root / "README.md"
     path.write_text(
         "# RAIL benchmark\n\nRebuilt by `python -m experiments.rail summary` from the per-skill "
         "runs below (each rebuilt by the command at the top of its README). Successful episodes "
-        "per method (stopped: the episode ended early, e.g. the arm could not follow the path).\n\n"
+        "per method (stopped: the episode ended early, e.g. the arm could not follow the path), "
+        "per skill and training grouping: per start pose (`--group start`, one model per "
+        "object placement and start pose, the paper's protocol) or per placement (`--group "
+        "placement`, one model over all start poses).\n\n"
         f"{table}\n\n{links}\n"
     )
     return path

@@ -1,8 +1,10 @@
-"""The RAIL job: command-line errors, goals for unseen users, a smoke run with a recording."""
+"""The RAIL job: command-line errors, goals for unseen users, training groups, a smoke run with
+a recording."""
 
 import csv
 import os
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pyarrow as pa
@@ -10,6 +12,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from experiments import rail
+from experiments.cli import MethodSpec
 from experiments.data import rail as rail_data
 from experiments.episodes import result_columns
 
@@ -25,6 +28,7 @@ needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DAT
         (["--skill", "press", "--record", "run.txt"], "must end in .rrd"),
         (["--skill", "press", "--letter", "RShape"], "--letter needs --skill write"),
         (["--skill", "fly"], "invalid choice"),
+        (["--skill", "press", "--group", "user"], "invalid choice"),
     ],
 )
 def test_bad_flags_name_the_flag(argv, message, capsys):
@@ -76,23 +80,129 @@ def test_press_smoke_run_writes_results_and_a_readable_recording(tmp_path):
     chunks = RrdReader(record).store().stream().to_chunks()
     entities = {c.entity_path for c in chunks}
     for row in rows:
-        root = f"/press/config_{row['config']}/mc-elmap/user_{row['test_user']}/demo_{row['demo']}"
+        root = (f"/press/start/config_{row['config']}/mc-elmap/user_{row['test_user']}/"
+                f"demo_{row['demo']}")  # fmt: skip
         assert f"{root}/tip" in entities and f"{root}/reproduction" in entities
-        travel = [c for c in chunks if c.entity_path == f"{root}/signals/button_travel_1_m"]
-        values = np.concatenate(
-            [np.asarray(c.to_record_batch().column("Scalars:scalars").flatten()) for c in travel]
-        )
-        times = np.concatenate(
-            [c.to_record_batch().column("sim_time").cast(pa.int64()).to_numpy() for c in travel]
-        )
         tip_rows = sum(c.num_rows for c in chunks if c.entity_path == f"{root}/tip"
                        and not c.is_static)  # fmt: skip
-        assert tip_rows == len(values) == len(times) > 100
-        # The logged travel of the last button is the episode's: its peak is the result's to
-        # within what the 50 Hz subsampling can miss.
+        peaks = []
+        for cap in (0, 1):
+            entity = f"{root}/signals/button_travel_{cap}_m"
+            batches = [c.to_record_batch() for c in chunks if c.entity_path == entity]
+            values = np.concatenate(
+                [np.asarray(b.column("Scalars:scalars").flatten()) for b in batches]
+            )
+            times = np.concatenate(
+                [b.column("sim_time").cast(pa.int64()).to_numpy() for b in batches]
+            )
+            assert tip_rows == len(values) == len(times) > 100
+            peaks.append(values.max())
+        # The logged travel of the buttons is the episode's: the peak over both caps is the
+        # result's to within what the 50 Hz subsampling can miss.
         peak = float(row["peak_travel"])
-        assert values.max() <= peak + 1e-12
-        assert values.max() == pytest.approx(peak, abs=1e-3)
+        assert max(peaks) <= peak + 1e-12
+        assert max(peaks) == pytest.approx(peak, abs=1e-3)
+
+
+def _fake_demos(skill: str, users=(1, 2, 3)):
+    """Stand-ins with what the grouping reads: the RAIL layout of configurations and starts."""
+    pooled = skill == "write"
+    return [
+        SimpleNamespace(user=u, demo=k, configuration=0 if pooled else k % 2,
+                        start_pose=k if pooled else k // 2)
+        for u in users
+        for k in range(6)
+    ]  # fmt: skip
+
+
+def test_start_grouping_is_one_group_per_placement_and_start_pose():
+    groups = rail.training_groups("press", _fake_demos("press"), "start")
+    assert list(groups) == [(c, str(s)) for c in (0, 1) for s in range(3)]
+    for (config, start), members in groups.items():
+        assert [(d.user, d.demo) for d in members] == [(u, 2 * int(start) + config)
+                                                       for u in (1, 2, 3)]  # fmt: skip
+
+
+def test_placement_grouping_is_one_group_per_placement_over_all_starts():
+    groups = rail.training_groups("push", _fake_demos("push"), "placement")
+    assert list(groups) == [(0, "all"), (1, "all")]
+    for (config, _), members in groups.items():
+        assert {d.configuration for d in members} == {config}
+        assert sorted({d.start_pose for d in members}) == [0, 1, 2]
+        assert len(members) == 9
+
+
+def test_writing_pools_its_start_points_in_either_grouping():
+    for grouping in rail.GROUPINGS:
+        groups = rail.training_groups("write", _fake_demos("write"), grouping)
+        assert list(groups) == [(0, "all")] and len(groups[0, "all"]) == 18
+
+
+def _options(tmp_path, skill="press", groupings=("start",), users=None, test_users=None,
+             methods=("cartesian",), smoke=False, configs=None):  # fmt: skip
+    return rail.JobOptions(
+        skill=skill, methods=tuple(MethodSpec(m) for m in methods), configs=configs,
+        users=users, test_users=test_users, data_dir=DATA, out=tmp_path, record=None, jobs=1,
+        seed=0, smoke=smoke, mode="kinematic", orientation="down", groupings=groupings,
+    )  # fmt: skip
+
+
+@needs_data
+def test_plan_fits_one_model_per_placement_and_start_pose(tmp_path):
+    demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2])
+    specs, fits = rail.plan_episodes(_options(tmp_path, users=(1, 2)), demos)
+    assert sorted(fits) == [("start", c, str(s), "cartesian") for c in (0, 1) for s in range(3)]
+    for (_, config, start, _), fit in fits.items():
+        assert sorted((d.user, d.demo) for d in fit["train"]) == [
+            (u, 2 * int(start) + config) for u in (1, 2)
+        ]
+    assert len(specs) == 12
+    for spec in specs:
+        assert (spec.group, spec.start_group) == ("start", str(spec.start_pose))
+        assert spec.demo % 2 == spec.config and spec.demo // 2 == spec.start_pose
+        assert spec.entity_path.startswith(f"press/start/config_{spec.config}/cartesian/")
+
+
+@needs_data
+def test_plan_placement_and_both_groupings(tmp_path):
+    demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2])
+    _, fits = rail.plan_episodes(_options(tmp_path, users=(1, 2), groupings=("placement",)), demos)
+    assert sorted(fits) == [
+        ("placement", 0, "all", "cartesian"),
+        ("placement", 1, "all", "cartesian"),
+    ]
+    assert all(len(fit["train"]) == 6 for fit in fits.values())
+    specs, fits = rail.plan_episodes(
+        _options(tmp_path, users=(1, 2), groupings=rail.GROUPINGS, configs=(1,)), demos
+    )
+    assert sorted({k[0] for k in fits}) == ["placement", "start"] and len(fits) == 4
+    assert sorted((s.group, s.test_user, s.demo) for s in specs) == sorted(
+        (g, u, d) for g in rail.GROUPINGS for u in (1, 2) for d in (1, 3, 5)
+    )
+
+
+@needs_data
+def test_held_out_user_uses_the_model_of_its_own_start_pose(tmp_path):
+    demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2, 3])
+    options = _options(tmp_path, users=(1, 2), test_users=(3,))
+    specs, fits = rail.plan_episodes(options, demos)
+    assert sorted((s.test_user, s.demo) for s in specs) == [(3, k) for k in range(6)]
+    for spec in specs:
+        demo = next(d for d in demos if (d.user, d.demo) == (3, spec.demo))
+        fit = fits["start", demo.configuration, str(demo.start_pose), "cartesian"]
+        assert spec.start_group == str(demo.start_pose)
+        assert {d.start_pose for d in fit["train"]} == {demo.start_pose}
+        assert {d.user for d in fit["train"]} == {1, 2}
+        np.testing.assert_allclose(spec.path[0], demo.pos[0], atol=1e-9)
+        np.testing.assert_allclose(spec.path[-1], rail.scene_goal(fit["train"], demo), atol=1e-9)
+
+
+@needs_data
+def test_smoke_plans_the_first_group_only(tmp_path):
+    demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2, 3])
+    specs, fits = rail.plan_episodes(_options(tmp_path, smoke=True), demos)
+    assert list(fits) == [("start", 0, "0", "cartesian")]
+    assert len(specs) == rail.SMOKE_EPISODES
 
 
 def test_summary_indexes_every_skill_run(tmp_path):
@@ -107,6 +217,19 @@ def test_summary_indexes_every_skill_run(tmp_path):
     text = (tmp_path / "README.md").read_text()
     assert "| mc-elmap | 1/2 | 1/1 |" in text and "(press/README.md)" in text
     assert rail.main(["summary", "--reports", str(tmp_path / "empty")]) == 1
+
+
+def test_summary_puts_both_groupings_of_a_skill_side_by_side(tmp_path):
+    (tmp_path / "push").mkdir()
+    with open(tmp_path / "push" / "results.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=["group", "method", "success", "reason"])
+        writer.writeheader()
+        for group, ok in (("start", "True"), ("start", "True"), ("placement", "False")):
+            writer.writerow({"group": group, "method": "mccb", "success": ok, "reason": ""})
+    assert rail.main(["summary", "--reports", str(tmp_path)]) == 0
+    text = (tmp_path / "README.md").read_text()
+    assert "| method | push (per start pose) | push (per placement) |" in text
+    assert "| mccb | 2/2 | 0/1 |" in text
 
 
 def test_without_data_the_job_downloads_first_and_says_how_when_offline(
@@ -127,3 +250,51 @@ def test_without_data_the_job_downloads_first_and_says_how_when_offline(
     assert rail.main(["--skill", "press"]) == 1
     err = capsys.readouterr().err
     assert calls and "--data-dir" in err and "Traceback" not in err
+
+
+def _outcome(group, start_group, method, config, user, success):
+    from experiments.episodes import EpisodeOutcome
+
+    row = {"skill": "press", "config": config, "group": group, "start_group": start_group,
+           "method": method, "params": "{}", "test_user": user, "demo": config, "success": success,
+           "reason": "", "tracking_rms": 1e-4, "tracking_max": 2e-4, "unwanted_contacts": 0,
+           "n_presses": 2}  # fmt: skip
+    path = np.linspace([0.5, -0.3, 0.3], [0.7, -0.3, 0.1], 20)
+    return EpisodeOutcome(row, None, {}, path, path)
+
+
+def test_report_puts_both_groupings_side_by_side(tmp_path):
+    from experiments import rail_report
+
+    demo = SimpleNamespace(pos=np.linspace([0.5, -0.3, 0.3], [0.7, -0.3, 0.1], 20))
+    model = SimpleNamespace(weights_=[1.0, 0.0, 0.0])
+    spec = "cartesian:stretch_gain=1"
+    fits = {
+        **{("start", c, str(s), spec): {"model": model, "train": [demo], "seconds": 0.01,
+                                        "params": {"stretch_gain": 1}}
+           for c in (0, 1) for s in range(3)},
+        **{("placement", c, "all", spec): {"model": model, "train": [demo] * 3, "seconds": 0.01,
+                                           "params": {"stretch_gain": 1}} for c in (0, 1)},
+    }  # fmt: skip
+    outcomes = [
+        _outcome(g, s if g == "start" else "all", spec, c, u, g == "start" or u == 1)
+        for g in ("start", "placement") for c in (0, 1) for s in ("0",) for u in (1, 2)
+    ]  # fmt: skip
+    options = SimpleNamespace(out=tmp_path, skill="press", jobs=1, mode="kinematic", record=None,
+                              groupings=("start", "placement"))  # fmt: skip
+    rail_report.write_report(options, outcomes, fits, 1.0)
+    text = (tmp_path / "README.md").read_text()
+    header = ("| method | per start pose, config 0 | per start pose, config 1 | "
+              "per start pose, all | per placement, config 0 | per placement, config 1 | "
+              "per placement, all |")  # fmt: skip
+    assert header in text
+    assert f"| {spec} | 2/2 | 2/2 | 4/4 | 1/2 | 1/2 | 2/4 |" in text
+    assert "`--group start`, the paper's protocol" in text and "`--group placement`" in text
+    assert '| {"stretch_gain": 1} |' in text
+    with open(tmp_path / "results.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert [r["group"] for r in rows] == ["start"] * 4 + ["placement"] * 4
+    assert rail_report._panel_title("start", spec, 0, fits) == (
+        f"{spec}\nconfiguration 0, per start pose (starts 0, 1, 2)"
+    )
+    assert rail_report._panel_title("placement", spec, 1, fits).endswith(", per placement")

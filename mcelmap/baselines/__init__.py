@@ -26,14 +26,15 @@ constraints) and raise :class:`~mcelmap.ConstraintError` naming the class of any
 from __future__ import annotations
 
 import importlib.util
-from collections.abc import Sequence
+import inspect
+from collections.abc import Mapping, Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from mcelmap.constraints import Constraint
 from mcelmap.elastic_map import MCElmap
-from mcelmap.errors import ConfigurationError
+from mcelmap.errors import ConfigurationError, MCElmapError
 
 
 @runtime_checkable
@@ -79,15 +80,43 @@ PER_NODE_METHODS: tuple[str, ...] = tuple(
 ALL_METHODS: tuple[str, ...] = (*METHODS, *PER_NODE_METHODS)
 
 
-def make_method(name: str, n_nodes: int = 100, seed: int = 0) -> PathMethod:
-    """A new, unfitted method by name (one of :data:`ALL_METHODS`) with ``n_nodes`` nodes.
+def _method_class(name: str) -> tuple[type, dict]:
+    """The class :func:`make_method` builds for ``name`` and the name's preset arguments."""
+    if name in PER_NODE_METHODS:
+        base = _ELMAP_WEIGHTINGS[name.removesuffix(PER_NODE_SUFFIX)]
+        return MCElmap, {**_elmap_preset(base), "coordinate_scale": "per-node"}
+    if name in _ELMAP_WEIGHTINGS:
+        return MCElmap, _elmap_preset(_ELMAP_WEIGHTINGS[name])
+    if name == "mccb":
+        from mcelmap.baselines.mccb import MCCB
 
-    ``seed`` seeds the methods with a random element (MCCB's k-means++ initialisation of its
-    mixtures); the others are deterministic and ignore it.
+        return MCCB, {}
+    if name == "lte":
+        from mcelmap.baselines.lte import LTE
 
-    Parameters are checked when the method is fitted. Raises :class:`ConfigurationError`
-    for a name not in :data:`ALL_METHODS` (the message lists the valid names).
-    """
+        return LTE, {}
+    if name == "dmp":
+        from mcelmap.baselines.dmp import DMP
+
+        return DMP, {}
+    from mcelmap.baselines.promp import ProMP
+
+    return ProMP, {}
+
+
+def _elmap_preset(entry: object) -> dict:
+    """An entry of the MC-Elmap name table as MCElmap arguments: a weighting, or a mapping."""
+    return dict(entry) if isinstance(entry, Mapping) else {"weighting": entry}
+
+
+def method_parameters(name: str) -> tuple[str, ...]:
+    """The parameters ``make_method(name, params=...)`` accepts: those of the class it builds."""
+    _check_name(name)
+    cls, _ = _method_class(name)
+    return tuple(p for p in inspect.signature(cls).parameters if p != "self")
+
+
+def _check_name(name: str) -> None:
     if not isinstance(name, str) or name not in ALL_METHODS:
         hint = ""
         if name in _OPTIONAL:
@@ -95,26 +124,93 @@ def make_method(name: str, n_nodes: int = 100, seed: int = 0) -> PathMethod:
         raise ConfigurationError(
             f"unknown method {name!r}{hint}; valid methods: {', '.join(ALL_METHODS)}"
         )
-    if name in PER_NODE_METHODS:
-        weighting = _ELMAP_WEIGHTINGS[name.removesuffix(PER_NODE_SUFFIX)]
-        return MCElmap(n_nodes=n_nodes, weighting=weighting, coordinate_scale="per-node")
-    if name in _ELMAP_WEIGHTINGS:
-        return MCElmap(n_nodes=n_nodes, weighting=_ELMAP_WEIGHTINGS[name])
-    if name == "mccb":
-        from mcelmap.baselines.mccb import MCCB
 
-        return MCCB(n_nodes=n_nodes, seed=seed)
-    if name == "lte":
-        from mcelmap.baselines.lte import LTE
 
-        return LTE(n_nodes=n_nodes)
-    if name == "dmp":
-        from mcelmap.baselines.dmp import DMP
+def make_method(
+    name: str, n_nodes: int = 100, seed: int = 0, params: Mapping[str, object] | None = None
+) -> PathMethod:
+    """A new, unfitted method by name (one of :data:`ALL_METHODS`) with ``n_nodes`` nodes.
 
-        return DMP(n_nodes=n_nodes)
-    from mcelmap.baselines.promp import ProMP
+    ``seed`` seeds the methods with a random element (MCCB's k-means++ initialisation of its
+    mixtures: any class with a ``seed`` parameter); the others are deterministic and ignore it.
+    ``params`` are constructor arguments of the method's class (:func:`method_parameters`);
+    they override the name's preset (e.g. ``weighting`` of ``"cartesian"``), ``n_nodes`` and
+    ``seed``.
 
-    return ProMP(n_nodes=n_nodes)
+    Parameter values are checked when the method is fitted (:func:`check_method_params` checks
+    them at once). Raises :class:`ConfigurationError` for a name not in :data:`ALL_METHODS`
+    (the message lists the valid names) or a key in ``params`` the class does not take (the
+    message lists the ones it does).
+    """
+    _check_name(name)
+    cls, preset = _method_class(name)
+    allowed = tuple(p for p in inspect.signature(cls).parameters if p != "self")
+    params = dict(params or {})
+    unknown = sorted(key for key in params if key not in allowed)
+    if unknown:
+        raise ConfigurationError(
+            f"{name}: unknown parameter {', '.join(map(repr, unknown))}; "
+            f"allowed: {', '.join(allowed)}"
+        )
+    defaults: dict[str, object] = {"n_nodes": n_nodes}
+    if "seed" in allowed:
+        defaults["seed"] = seed
+    return cls(**{**defaults, **preset, **params})
+
+
+# Demonstrations a method without a parameter check is fitted to by check_method_params.
+_PROBE_TIME = np.linspace(0.0, 1.0, 30)[:, None]
+_PROBE_DEMOS = tuple(
+    np.hstack([np.sin(3 * _PROBE_TIME) + 0.01 * k, np.cos(2 * _PROBE_TIME), _PROBE_TIME**2])
+    for k in range(3)
+)
+
+
+def _value_problem(model: object) -> str | None:
+    """Why ``model``'s parameter values are invalid, or None: its ``_check_params()`` if it has
+    one, else a fit to three small 3-D demonstrations (the check such classes run in ``fit``)."""
+    check = getattr(model, "_check_params", None)
+    try:
+        if callable(check):
+            check()
+        else:
+            model.fit(list(_PROBE_DEMOS))  # type: ignore[attr-defined]
+    except ConfigurationError as exc:
+        return str(exc)
+    except MCElmapError:
+        return None  # the probe data's problem (e.g. a singular fit), not a parameter's
+    except (TypeError, ValueError, OverflowError) as exc:  # a check that could not handle it
+        text = str(exc)
+        return f"not accepted ({type(exc).__name__}: {text[:60]}{'...' if len(text) > 60 else ''})"
+    return None
+
+
+def check_method_params(
+    name: str, params: Mapping[str, object] | None = None, n_nodes: int = 100, seed: int = 0
+) -> PathMethod:
+    """:func:`make_method` with the parameter values checked now rather than at ``fit``.
+
+    Builds the method and runs its parameter check (``_check_params()`` where the class has
+    one, as MCElmap, MCCB and DMP do; LTE and ProMP check in ``fit``, so they are fitted to
+    three small demonstrations). Returns the new, unfitted method. Raises
+    :class:`ConfigurationError` naming the method, the key at fault, its value and the allowed
+    keys. Not caught here: what depends on the demonstrations (e.g. the shape of an ``init``
+    array), found at ``fit``.
+    """
+    params = dict(params or {})
+    model = make_method(name, n_nodes=n_nodes, seed=seed, params=params)
+    problem = _value_problem(make_method(name, n_nodes=n_nodes, seed=seed, params=params))
+    if problem is None:
+        return model
+    allowed = ", ".join(method_parameters(name))
+    for key in sorted(params):
+        single = _value_problem(make_method(name, n_nodes, seed, {key: params[key]}))
+        if single is not None:
+            raise ConfigurationError(
+                f"{name}: bad value {key}={params[key]!r}: {single}; allowed parameters: {allowed}"
+            )
+    keys = ", ".join(sorted(params)) or "(defaults)"
+    raise ConfigurationError(f"{name}: bad combination of {keys}: {problem}")
 
 
 __all__ = [
@@ -123,5 +219,7 @@ __all__ = [
     "MOVEMENT_PRIMITIVES_AVAILABLE",
     "PER_NODE_METHODS",
     "PathMethod",
+    "check_method_params",
     "make_method",
+    "method_parameters",
 ]

@@ -1,0 +1,223 @@
+"""Method parameters: ``make_method(params=...)``, the ``--method`` grammar, the spec echo."""
+
+import csv
+import json
+import os
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from experiments import episodes, rail
+from experiments.cli import MethodSpec, format_value, parse_method_specs, parse_value
+from experiments.data import rail as rail_data
+from mcelmap import MCElmap
+from mcelmap.baselines import ALL_METHODS, check_method_params, make_method, method_parameters
+from mcelmap.errors import ConfigurationError
+
+DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
+needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+
+
+# ------------------------------------------------------------------ make_method
+
+
+def test_params_override_the_preset_the_node_count_and_the_seed():
+    model = make_method("cartesian", n_nodes=50, params={"weighting": "uniform", "n_nodes": 150})
+    assert isinstance(model, MCElmap)
+    assert (model.weighting, model.n_nodes) == ("uniform", 150)
+    per_node = make_method("uniform/per-node", params={"stretch_gain": 1})
+    assert (per_node.coordinate_scale, per_node.stretch_gain) == ("per-node", 1)
+    assert make_method("mccb", seed=3).seed == 3
+    assert make_method("mccb", seed=3, params={"seed": 5, "n_components": 2}).n_components == 2
+    assert make_method("mccb", seed=3, params={"seed": 5}).seed == 5
+
+
+@pytest.mark.parametrize("name", ALL_METHODS)
+def test_every_method_takes_its_class_parameters(name):
+    allowed = method_parameters(name)
+    assert "n_nodes" in allowed and "self" not in allowed
+    assert make_method(name, params={"n_nodes": 7}).n_nodes == 7
+
+
+def test_unknown_key_names_the_key_and_the_allowed_ones():
+    with pytest.raises(ConfigurationError) as info:
+        make_method("lte", params={"stretch_gain": 1})
+    assert "lte" in str(info.value) and "'stretch_gain'" in str(info.value)
+    assert "allowed: n_nodes" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "key"),
+    [
+        ("mc-elmap", {"stretch_gain": -1}, "stretch_gain"),
+        ("mc-elmap", {"n_nodes": 150, "stretch_gain": "abc"}, "stretch_gain"),  # TypeError inside
+        ("mc-elmap", {"weighting": "best"}, "weighting"),
+        ("mccb", {"n_components": 0}, "n_components"),
+        ("lte", {"n_nodes": 2}, "n_nodes"),  # LTE checks in fit: a probe fit catches it
+        ("promp", {"n_iter": 0}, "n_iter"),
+        ("dmp", {"dt": 1.0}, "dt"),
+    ],
+)
+def test_bad_value_is_caught_before_fit_and_names_the_key(name, params, key):
+    if name not in ALL_METHODS:
+        pytest.skip(f"{name} is not installed")
+    with pytest.raises(ConfigurationError) as info:
+        check_method_params(name, params)
+    message = str(info.value)
+    assert f"bad value {key}=" in message and "allowed parameters: " in message
+    assert "n_nodes" in message.split("allowed parameters: ")[1]
+
+
+def test_good_values_pass_the_check_unfitted():
+    model = check_method_params("mc-elmap", {"weighting": (1, 0, 0), "n_nodes": 150})
+    assert model.n_nodes == 150 and not hasattr(model, "nodes_")
+    assert check_method_params("lte", {"n_nodes": 30}).n_nodes == 30
+
+
+# ------------------------------------------------------------------ the --method grammar
+
+
+def test_items_with_a_key_belong_to_the_method_before_them():
+    specs = parse_method_specs("mc-elmap:stretch_gain=1,n_nodes=150,cartesian,mccb:n_components=3")
+    assert [s.name for s in specs] == ["mc-elmap", "cartesian", "mccb"]
+    assert specs[0].kwargs == {"n_nodes": 150, "stretch_gain": 1}
+    assert specs[1].kwargs == {} and specs[2].kwargs == {"n_components": 3}
+    assert [s.spec for s in specs] == [
+        "mc-elmap:n_nodes=150,stretch_gain=1", "cartesian", "mccb:n_components=3"
+    ]  # fmt: skip
+
+
+def test_plain_names_and_all_still_work():
+    assert [s.spec for s in parse_method_specs("mc-elmap, cartesian")] == ["mc-elmap", "cartesian"]
+    assert tuple(s.spec for s in parse_method_specs("all")) == ALL_METHODS
+    assert tuple(s.spec for s in rail.parse_methods("all")) == ALL_METHODS
+
+
+@pytest.mark.parametrize(
+    ("text", "value"),
+    [("150", 150), ("1.5", 1.5), ("True", True), ("None", None), ("'auto'", "auto"),
+     ("(1, 0, 0)", (1, 0, 0)), ("[0.5,0.5,0]", [0.5, 0.5, 0]), ("first", "first"),
+     ("every-iteration", "every-iteration"), (" 2 ", 2)],
+)  # fmt: skip
+def test_values_are_python_literals_else_the_raw_string(text, value):
+    assert parse_value(text) == value and type(parse_value(text)) is type(value)
+
+
+def test_commas_inside_brackets_do_not_split_and_specs_round_trip():
+    text = "uniform:init=first,weighting=(0.5, 0.25, 0.25),mccb:weights=[1,0,0],smoothing_span=3"
+    specs = parse_method_specs(text)
+    assert specs[0].kwargs == {"init": "first", "weighting": (0.5, 0.25, 0.25)}
+    assert specs[1].kwargs == {"smoothing_span": 3, "weights": [1, 0, 0]}
+    canonical = [s.spec for s in specs]
+    assert canonical == [
+        "uniform:init=first,weighting=(0.5,0.25,0.25)", "mccb:smoothing_span=3,weights=[1,0,0]"
+    ]  # fmt: skip
+    assert [s.spec for s in parse_method_specs(",".join(canonical))] == canonical
+    assert json.loads(specs[0].params_json) == {"init": "first", "weighting": [0.5, 0.25, 0.25]}
+    # A string that reads as a literal keeps its quotes; a bare word stays bare.
+    assert format_value("1") == "'1'" and format_value("auto") == "auto"
+    assert format_value((1,)) == "(1,)"
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("mc-elmap:foo=1", ["mc-elmap", "unknown parameter 'foo'", "allowed:", "stretch_gain"]),
+        ("cartesian,lte:stretch_gain=1", ["lte", "'stretch_gain'", "allowed: n_nodes"]),
+        ("mc-elmap:stretch_gain=-1", ["bad value stretch_gain=-1", "allowed parameters:"]),
+        ("mc-elmap:max_iter=0.5", ["bad value max_iter=0.5", "allowed parameters:"]),
+        ("lte:n_nodes=2", ["bad value n_nodes=2", "allowed parameters: n_nodes"]),
+        ("best", ["--method: unknown method 'best'", "mc-elmap"]),
+        ("n_nodes=150,mc-elmap", ["'n_nodes=150' comes before any method name"]),
+        ("mc-elmap:n_nodes=1,n_nodes=2", ["n_nodes given twice"]),
+        ("mc-elmap:n_nodes=", ["n_nodes= has no value"]),
+        ("mc-elmap:weighting=(1,0", ["unclosed bracket"]),
+        ("cartesian,cartesian", ["cartesian given twice"]),
+        ("", ["unknown or empty"]),
+    ],
+)
+def test_bad_method_specs_are_one_line_errors_with_exit_code_2(text, words, capsys):
+    with pytest.raises(SystemExit) as info:
+        rail.main(["--skill", "press", "--method", text])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: --method")
+    for word in words:
+        assert word in err
+
+
+def test_help_lists_the_method_names(capsys):
+    with pytest.raises(SystemExit):
+        rail.main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    for name in ALL_METHODS:
+        assert name in out.replace("- ", "-")
+    assert "--group {start,placement,both}" in out
+
+
+# ------------------------------------------------------------------ the spec in the results
+
+
+def _fake_result():
+    return SimpleNamespace(
+        success=True, reason="", completed=True, tracking_rms=1e-4, tracking_max=2e-4,
+        unwanted_contacts=0, ik_failures=0, ik_fallbacks=0, joint_limit_hits=0,
+        physics_warnings=0, start=None, sim_time=1.0, task=None, series=None,
+    )  # fmt: skip
+
+
+def test_the_row_echoes_the_spec_params_and_group(monkeypatch):
+    monkeypatch.setattr(episodes.envs, "run_episode", lambda *a, **k: _fake_result())
+    method = parse_method_specs("mc-elmap:stretch_gain=1,n_nodes=150")[0]
+    path = np.zeros((150, 3))
+    spec = episodes.EpisodeSpec(
+        skill="press", config=1, method=method.spec, train_users=(1, 2), test_user=3, demo=3,
+        start_pose=1, path=path, obj=np.zeros(7), demo_times=(np.linspace(0, 1, 10),),
+        quats=None, demonstration=path, mode="kinematic", short=True, record=False,
+        fit_seconds=0.1, seed=0, group="start", start_group="1", params=method.params_json,
+    )  # fmt: skip
+    row = episodes.run_spec(spec).row
+    assert row["method"] == "mc-elmap:n_nodes=150,stretch_gain=1"
+    assert json.loads(row["params"]) == {"n_nodes": 150, "stretch_gain": 1}
+    assert (row["group"], row["start_group"]) == ("start", "1")
+    assert set(row) <= set(episodes.result_columns("press"))
+    method_part = "mc-elmap_n_nodes_150_stretch_gain_1"
+    assert spec.entity_path == f"press/start/config_1/{method_part}/user_3/demo_3"
+
+
+@needs_data
+def test_n_nodes_param_overrides_the_job_node_count(tmp_path):
+    demos = rail_data.load_skill(DATA, "REACHING", users=[1, 2])
+    options = rail.JobOptions(
+        skill="reach", methods=(MethodSpec("cartesian", (("n_nodes", 40),)), MethodSpec("lte")),
+        configs=(0,), users=None, test_users=None, data_dir=DATA, out=tmp_path, record=None,
+        jobs=1, seed=0, smoke=True, mode="kinematic", orientation="down",
+    )  # fmt: skip
+    specs, fits = rail.plan_episodes(options, demos)
+    shapes = {s.method: s.path.shape for s in specs}
+    assert shapes == {"cartesian:n_nodes=40": (40, 3), "lte": (rail.N_NODES, 3)}
+    assert {json.loads(s.params).get("n_nodes") for s in specs} == {40, None}
+    assert fits["start", 0, "0", "cartesian:n_nodes=40"]["params"] == {"n_nodes": 40}
+
+
+@needs_data
+@pytest.mark.slow
+@pytest.mark.parametrize("group", ["start", "placement"])
+def test_smoke_run_echoes_the_spec_and_the_grouping(tmp_path, group):
+    out = tmp_path / group
+    argv = ["--skill", "press", "--smoke", "--data-dir", str(DATA), "--out", str(out),
+            "--jobs", "1", "--group", group, "--method", "cartesian:stretch_gain=1"]  # fmt: skip
+    assert rail.main(argv) == 0
+    with open(out / "results.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == rail.SMOKE_EPISODES
+    for row in rows:
+        assert row["method"] == "cartesian:stretch_gain=1"
+        assert json.loads(row["params"]) == {"stretch_gain": 1}
+        assert row["group"] == group
+        assert row["start_group"] == ("0" if group == "start" else "all")
+    text = (out / "README.md").read_text()
+    assert "cartesian:stretch_gain=1" in text and f"`--group {group}`" in text
+    assert "`MCElmap(weighting='cartesian', stretch_gain=1)`" in text
