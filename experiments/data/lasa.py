@@ -40,6 +40,12 @@ def paper_constraints(demos: list[np.ndarray]) -> list[Constraint]:
     return [Constraint(0, np.mean([d[0] for d in demos], axis=0)), Constraint(-1, demos[0][-1])]
 
 
+def own_end_constraints(demo: np.ndarray) -> list[Constraint]:
+    """MCCB's protocol: the first node at this demonstration's first sample, the last node at
+    its last sample."""
+    return [Constraint(0, demo[0]), Constraint(-1, demo[-1])]
+
+
 def load_shape(name: str) -> list[np.ndarray]:
     """The demonstrations of one LASA shape: a list of 7 arrays of shape (1000, 2), in mm."""
     try:
