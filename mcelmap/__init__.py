@@ -1,7 +1,7 @@
 """mcelmap: Multi-Coordinate Elastic Maps for robot learning from demonstration.
 
 >>> from mcelmap import MCElmap, Constraint
->>> model = MCElmap(n_nodes=100, weighting="auto").fit(demos)
+>>> model = MCElmap(n_nodes=100).fit(demos)  # weighting="validated"
 >>> path = model.reproduce([Constraint(0, start), Constraint(-1, goal)])
 """
 
@@ -18,6 +18,7 @@ from mcelmap.errors import (
     SingularSystemError,
 )
 from mcelmap.operators import edge_matrix, laplacian_matrix, rib_matrix, tangent_matrix
+from mcelmap.validation import SingleDemonstrationWarning
 
 __all__ = [
     "WEIGHTINGS",
@@ -33,6 +34,7 @@ __all__ = [
     "MCElmap",
     "MCElmapError",
     "NotFittedError",
+    "SingleDemonstrationWarning",
     "SingularSystemError",
     "WorkspaceBounds",
     "edge_matrix",

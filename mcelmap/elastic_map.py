@@ -9,6 +9,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mcelmap.authors import AuthorsMCElmap
 from mcelmap.clustering import ClusterStatistics, NodeAssignment, cluster_statistics
 from mcelmap.constraints import AnyConstraint, ConstraintSet, compile_constraints
 from mcelmap.demonstrations import (
@@ -40,12 +41,17 @@ from mcelmap.tuning import (
     smoothing_coefficients,
     weights_from_alphas,
 )
+from mcelmap.validation import DEFAULT_GAINS, HeldOutProblems, validated_search
 
 logger = logging.getLogger(__name__)
 
-#: Named weightings: "auto" searches alpha (eq. alphas); "beta-only" keeps alpha = 1/3 and
-#: scales by beta, which is what the authors' published code does; the others are fixed w.
-WEIGHTINGS = ("auto", "beta-only", "uniform", "cartesian")
+#: Named weightings: "validated" chooses alpha and the smoothing gain by leaving one
+#: demonstration out (:mod:`mcelmap.validation`); "auto" is the paper's eq. (alphas);
+#: "beta-only" keeps alpha = 1/3 and scales by beta; "authors" is what the authors' published
+#: code computes (:mod:`mcelmap.authors`); the others are fixed w.
+WEIGHTINGS = ("validated", "auto", "beta-only", "authors", "uniform", "cartesian")
+#: Default (alpha_divisions, alpha_tol), for eq. (alphas) [False] and for "validated" [True].
+_ALPHA_SEARCH = {False: (10, 1e-3), True: (5, 1e-2)}
 _FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
 INITS = ("mean", "first")
 SMOOTHING_UPDATES = ("initial", "every-iteration")
@@ -99,23 +105,40 @@ class _ClusteredProblem:
 class MCElmap:
     """Multi-Coordinate Elastic Map (Hertel & Azadeh), fitted to N >= 1 demonstrations.
 
+    Three faces of the method, by ``weighting`` and ``coordinate_scale``:
+
+    * ours (the defaults): ``weighting="validated"`` on ``coordinate_scale="per-node"``
+      coordinates: alpha and the smoothing gain chosen by leave-one-demonstration-out;
+    * the paper's equations as printed: ``weighting="auto"``, ``coordinate_scale="as-printed"``
+      (eq. alphas degenerates to w = (1, 0, 0): see :mod:`mcelmap.validation`);
+    * what the authors' published code computes: ``weighting="authors"``, delegated to
+      :class:`mcelmap.authors.AuthorsMCElmap` (its own operators, norms and schedule).
+
     Parameters
     ----------
     n_nodes:
         M, the number of nodes of the map (>= 3).
     weighting:
-        ``"auto"`` (beta scaling and the alpha search of eq. alphas), ``"beta-only"``
-        (alpha fixed at 1/3 with beta scaling: what the authors' published code computes),
-        ``"uniform"`` (w = 1/3 each), ``"cartesian"`` (w = (1, 0, 0)), or explicit
-        (w_X, w_T, w_L) >= 0 with a positive sum.
+        ``"validated"`` (default: beta scaling, alpha on the simplex and the gain
+        lambda_0 = mu_0 chosen from ``gains`` by the held-out criterion of
+        :mod:`mcelmap.validation`), ``"auto"`` (beta scaling and the alpha search of eq.
+        alphas), ``"beta-only"`` (alpha fixed at 1/3 with beta scaling, on this EM),
+        ``"authors"`` (see above: it uses the authors' own constants, gains 10, ``max_iter``
+        iterations without a convergence test, Douglas-Peucker initial nodes, as-printed
+        coordinates, and ignores ``stretch``, ``bend``, the gains, ``smoothing_update``,
+        ``init`` and ``coordinate_scale``), ``"uniform"`` (w = 1/3 each), ``"cartesian"``
+        (w = (1, 0, 0)), or explicit (w_X, w_T, w_L) >= 0 with a positive sum.
     stretch, bend:
-        lambda and mu: ``"auto"`` for eqs. (calc-lambda), (calc-mu) at every iteration, or
-        fixed non-negative numbers.
+        lambda and mu: ``"auto"`` for eqs. (calc-lambda), (calc-mu), or fixed non-negative
+        numbers.
     stretch_gain, bend_gain:
-        lambda_0 and mu_0 of those equations. The paper asks only for "a small constant > 1";
-        the authors' code multiplies by 10 (with norms rather than squared norms). We use 2:
-        smoothing energies twice the approximation energy, which keeps corners of the LASA
-        shapes while removing the jitter of the demonstrations. Ignored for fixed values.
+        lambda_0 and mu_0 of those equations, for every weighting but ``"validated"`` (which
+        chooses one gain for both). The paper asks only for "a small constant > 1"; the
+        authors' code multiplies by 10 (with norms rather than squared norms); 2 keeps the
+        corners of the LASA shapes while removing the jitter of the demonstrations.
+    gains:
+        The candidate gains of ``"validated"`` (positive, at least one), searched on a
+        log scale between the smallest and the largest.
     smoothing_update:
         Where eqs. (calc-lambda), (calc-mu) read the map. ``"initial"`` (default): at the
         initial guess, as the paper's text says ("we use an initial guess for y"); the
@@ -124,19 +147,23 @@ class MCElmap:
         places CALC-SMOOTHING. The latter feeds back: a straighter map has a smaller
         ||R y||^2, hence a larger mu, hence a straighter map, and on many inputs mu grows
         without bound (1e20 and more within ten iterations on LASA with beta scaling).
+        ``"validated"`` always reads the initial guess.
     init:
         Initial nodes: ``"mean"`` (each demonstration resampled to M points by normalised
         sample index, averaged), ``"first"`` (the first demonstration resampled; the authors'
         code starts from the first demonstration too), or an (M, d) array. Pinned
         coordinates are set to their values before the first E-step.
     coordinate_scale:
-        ``"as-printed"`` (default, the paper's equations) or ``"per-node"`` (differential
-        coordinates of a demonstration of T_i samples rescaled to a map of M nodes; see
-        :mod:`mcelmap.demonstrations`).
+        ``"per-node"`` (default: differential coordinates of a demonstration of T_i samples
+        rescaled to a map of M nodes, see :mod:`mcelmap.demonstrations`) or ``"as-printed"``
+        (the paper's equations: a 1000-sample demonstration's tangent is about 10 times and
+        its Laplacian about 100 times smaller than a 100-node map's along the same curve).
     max_iter:
         Bound on EM iterations (M-steps); ``converged_`` says whether the clustering settled.
     alpha_divisions, alpha_tol:
-        The alpha search's initial grid (steps of 1 / alpha_divisions) and final step.
+        The alpha search's initial grid (steps of 1 / alpha_divisions) and final step; by
+        default 10 and 1e-3 for ``"auto"``, 5 and 0.01 for ``"validated"`` (whose grid is
+        crossed with the gains: 21 x 7 candidates, each N held-out solves).
 
     Attributes
     ----------
@@ -144,25 +171,31 @@ class MCElmap:
     weights_ : (3,) (w_X, w_T, w_L) of the final M-step (normalised to sum 1 when tuned).
     alphas_ : (3,) or None; betas_ : (3,) the scaling factors at the last iteration.
     stretch_, bend_ : lambda and mu of the final M-step.
+    stretch_gain_, bend_gain_ : the lambda_0 and mu_0 used (chosen, with ``"validated"``).
+    validation_score_ : with ``"validated"``, the held-out RMS distance (data units) of the
+        chosen hyperparameters at the last iteration; else None.
     n_iter_ : M-steps run; converged_ : True if the clustering stopped changing.
-    energies_ : :class:`Energies` of the final map; history_ : list of :class:`IterationRecord`.
+    energies_ : :class:`Energies` of the final map (None with ``"authors"``).
+    history_ : list of :class:`IterationRecord` (of
+        :class:`~mcelmap.authors.AuthorsIterationRecord` with ``"authors"``).
     n_features_in_ : d.
     """
 
     def __init__(
         self,
         n_nodes: int = 100,
-        weighting: str | Sequence[float] = "auto",
+        weighting: str | Sequence[float] = "validated",
         stretch: float | str = "auto",
         bend: float | str = "auto",
         stretch_gain: float = 2.0,
         bend_gain: float = 2.0,
+        gains: Sequence[float] = DEFAULT_GAINS,
         smoothing_update: str = "initial",
         init: str | np.ndarray = "mean",
-        coordinate_scale: str = "as-printed",
+        coordinate_scale: str = "per-node",
         max_iter: int = 10,
-        alpha_divisions: int = 10,
-        alpha_tol: float = 1e-3,
+        alpha_divisions: int | None = None,
+        alpha_tol: float | None = None,
     ) -> None:
         self.n_nodes = n_nodes
         self.weighting = weighting
@@ -170,6 +203,7 @@ class MCElmap:
         self.bend = bend
         self.stretch_gain = stretch_gain
         self.bend_gain = bend_gain
+        self.gains = gains
         self.smoothing_update = smoothing_update
         self.init = init
         self.coordinate_scale = coordinate_scale
@@ -205,6 +239,14 @@ class MCElmap:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigurationError(f"{name} must be a number > 0, got {value!r}")
+        try:
+            gains = np.asarray(self.gains, dtype=np.float64)
+        except (TypeError, ValueError):
+            gains = np.empty(0)
+        if gains.ndim != 1 or gains.size == 0 or not (np.isfinite(gains) & (gains > 0)).all():
+            raise ConfigurationError(
+                f"gains must be a sequence of one or more numbers > 0, got {self.gains!r}"
+            )
         if self.smoothing_update not in SMOOTHING_UPDATES:
             raise ConfigurationError(
                 f"smoothing_update must be one of {SMOOTHING_UPDATES}, "
@@ -219,12 +261,13 @@ class MCElmap:
             raise ConfigurationError(f"init must be one of {INITS} or an array, got {self.init!r}")
         if not isinstance(self.max_iter, int | np.integer) or self.max_iter < 1:
             raise ConfigurationError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
-        if not isinstance(self.alpha_divisions, int | np.integer) or self.alpha_divisions < 1:
+        divisions, tol = self.alpha_divisions, self.alpha_tol
+        if divisions is not None and (not isinstance(divisions, int | np.integer) or divisions < 1):
             raise ConfigurationError(
-                f"alpha_divisions must be an integer >= 1, got {self.alpha_divisions!r}"
+                f"alpha_divisions must be None or an integer >= 1, got {divisions!r}"
             )
-        if not (0 < self.alpha_tol < 1):
-            raise ConfigurationError(f"alpha_tol must be in (0, 1), got {self.alpha_tol!r}")
+        if tol is not None and not (isinstance(tol, float | int) and 0 < tol < 1):
+            raise ConfigurationError(f"alpha_tol must be None or in (0, 1), got {tol!r}")
 
     def _initial_nodes(self, demos: list[np.ndarray]) -> np.ndarray:
         m, d = self.n_nodes, demos[0].shape[1]
@@ -252,15 +295,21 @@ class MCElmap:
         no longer changes or ``max_iter`` M-steps have run.
         """
         self._check_params()
+        if self.weighting == "authors":
+            return self._fit_authors(demos, constraints)
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]
         cons = compile_constraints(constraints, self.n_nodes, n_dims)
         initial = cons.apply(self._initial_nodes(demos))
         self._data = stack_demonstrations(demos, self.n_nodes, self.coordinate_scale)
         self._ops = node_operators(self.n_nodes)
+        self._ends = np.stack([demo[[0, -1]] for demo in demos])  # (N, 2, d)
         self.n_features_in_ = n_dims
-        assignment = NodeAssignment(self._data.points)
-        result = self._expectation_maximization(initial, cons, assignment, held=None)
+        self._reference = initial
+        if self.weighting == "validated":
+            result = self._fit_validated(initial, cons)
+        else:
+            result = self._expectation_maximization(initial, cons)
         self.nodes_ = result.nodes
         self.history_ = result.history
         self.n_iter_ = len(result.history)
@@ -271,56 +320,124 @@ class MCElmap:
         self.betas_ = result.betas
         self.stretch_ = last.stretch
         self.bend_ = last.bend
+        self.stretch_gain_, self.bend_gain_ = result.gains
+        self.validation_score_ = result.validation_score
         self.energies_ = last.energies
-        # The assignment's bounds are relative to nodes_: reproduce() starts from them.
-        self._assignment = assignment
+        # The model a reproduction solves: the fitted map's clustering and hyperparameters.
+        used = ALL if (fixed := self._fixed_weights()) is None else np.flatnonzero(fixed)
+        self._problem = _ClusteredProblem(self._ops, result.statistics, used)
         return self
 
     def reproduce(self, constraints: Iterable[AnyConstraint] | None = None) -> np.ndarray:
         """A new (M, d) map under new constraints (start pose, goal, via-points, tolerances).
 
-        Runs the EM of :meth:`fit` again from the fitted map, with the fitted weights, lambda
-        and mu held (no re-tuning), on the demonstrations kept from :meth:`fit`; the
-        clustering bounds of the fit are reused, so only samples near a moved node are
-        re-examined.
+        Solves eq. (opt) once with the fitted map's clustering, weights, lambda and mu held:
+        the nodes keep the data they were fitted to, and the constraints bend the map
+        smoothly towards the new start and goal. One banded solve (a conic one with tolerance
+        constraints), so a reproduction costs a small fraction of a fit; with no constraints
+        it returns the fitted map.
         """
         if not hasattr(self, "nodes_"):
             raise NotFittedError("this MCElmap is not fitted yet: call fit(demos) first")
+        if self.weighting == "authors":
+            return self._authors.reproduce(constraints)
         cons = compile_constraints(constraints, self.n_nodes, self.n_features_in_)
-        last = self.history_[-1]
-        held = _Hyperparameters(last.weights, last.stretch, last.bend, last.alphas, 0)
-        result = self._expectation_maximization(
-            cons.apply(self.nodes_), cons, self._assignment.copy(), held=held
+        return make_solver(cons).solve(
+            self._problem.band(self.weights_, self.stretch_, self.bend_),
+            self._problem.rhs_for(self.weights_),
         )
-        return result.nodes
+
+    def _fit_authors(
+        self, demos: Sequence[np.ndarray] | np.ndarray, constraints: Iterable[AnyConstraint] | None
+    ) -> MCElmap:
+        """``weighting="authors"``: fit an :class:`AuthorsMCElmap` and take on its state.
+
+        Its reproductions rerun its whole EM with the new constraints, as the authors'
+        scripts do; ``energies_`` is None (its energies use other operators and norms).
+        """
+        authors = AuthorsMCElmap(n_nodes=self.n_nodes, n_iter=self.max_iter).fit(demos, constraints)
+        self._authors = authors
+        for name in (
+            "nodes_", "history_", "n_iter_", "converged_", "weights_", "alphas_", "betas_",
+            "stretch_", "bend_", "n_features_in_",
+        ):  # fmt: skip
+            setattr(self, name, getattr(authors, name))
+        self.stretch_gain_, self.bend_gain_ = authors.stretch_gain, authors.bend_gain
+        self.validation_score_ = None
+        self.energies_ = None
+        return self
 
     # ------------------------------------------------------------------ the algorithm
-    def _expectation_maximization(
-        self,
-        nodes: np.ndarray,
-        cons: ConstraintSet,
-        assignment: NodeAssignment,
-        held: _Hyperparameters | None,
-    ) -> _EMResult:
-        """Algorithm 1 from ``nodes``; tunes the hyperparameters unless ``held`` gives them."""
+    def _fit_validated(self, initial: np.ndarray, cons: ConstraintSet) -> _EMResult:
+        """The validated tuning: a settled clustering, the held-out search on it, one solve.
+
+        1. A Cartesian elastic map (gains ``stretch_gain``, ``bend_gain``) runs Algorithm 1
+           from ``initial``: its settled clustering says which samples each node stands for.
+        2. Alpha and the gain are chosen on that clustering by the held-out criterion of
+           :mod:`mcelmap.validation`, whose held-out reproductions are solves on it.
+        3. The map is eq. (opt) solved once on it with the chosen weights, lambda and mu,
+           as every reproduction is.
+
+        Why not tune inside the EM: chosen at the initial guess's clustering, the weights were
+        off (LASA SSE 30% above a settled clustering's choice); re-chosen at every iteration
+        the clustering never settled; and EM with the chosen weights held drifts along the
+        curve when w_X is small (LASA SSE rose 40% from iteration 10 to 20).
+        """
+        pilot = MCElmap(
+            n_nodes=self.n_nodes, weighting="cartesian", stretch_gain=self.stretch_gain,
+            bend_gain=self.bend_gain, init=initial, coordinate_scale=self.coordinate_scale,
+            max_iter=self.max_iter,
+        )  # fmt: skip
+        pilot._data, pilot._ops = self._data, self._ops
+        settled = pilot._expectation_maximization(initial, cons)
+        stats = settled.statistics
+        betas = scaling_factors(demonstration_residuals(self._ops, stats, settled.nodes))
+        chosen = self._tune_validated(betas, stats)
+        problem = _ClusteredProblem(self._ops, stats)
+        nodes = make_solver(cons).solve(
+            problem.band(chosen.weights, chosen.stretch, chosen.bend),
+            problem.rhs_for(chosen.weights),
+        )
+        record = IterationRecord(
+            iteration=len(settled.history) + 1,
+            energies=energies(self._ops, stats, nodes, chosen.weights, chosen.stretch, chosen.bend),
+            n_reassigned=0,
+            weights=chosen.weights,
+            stretch=chosen.stretch,
+            bend=chosen.bend,
+            alphas=chosen.alphas,
+            alpha_evaluations=chosen.alpha_evaluations,
+        )
+        return _EMResult(
+            nodes=nodes,
+            history=[*settled.history, record],
+            converged=settled.converged,
+            betas=betas,
+            statistics=stats,
+            gains=chosen.gains,
+            validation_score=chosen.validation_score,
+        )
+
+    def _expectation_maximization(self, nodes: np.ndarray, cons: ConstraintSet) -> _EMResult:
+        """Algorithm 1 from ``nodes``, tuning the hyperparameters at every iteration."""
         data, ops, m = self._data, self._ops, self.n_nodes
         solver = make_solver(cons)
-        labels = assignment.assign(nodes)  # a new array on every call
+        assignment = NodeAssignment(data.points)
+        labels = assignment.assign(nodes)
         history: list[IterationRecord] = []
-        hyper = held
+        hyper = None
         fixed = self._fixed_weights()
         used = ALL if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
-        betas = self.betas_ if held is not None else np.full(3, 1 / 3)
+        betas = np.full(3, 1 / 3)
         converged = False
         for iteration in range(1, self.max_iter + 1):
             stats = cluster_statistics(data, labels, m)
             problem = _ClusteredProblem(ops, stats, used)
             start = nodes
-            if held is None:
-                # Fixed weights need betas only for the record: computed once, after the loop.
-                if fixed is None:
-                    betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
-                hyper = self._tune(betas, problem, stats, nodes, solver, hyper)
+            # Fixed weights need betas only for the record: computed once, after the loop.
+            if fixed is None:
+                betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
+            hyper = self._tune(betas, problem, stats, nodes, solver, hyper)
             nodes = solver.solve(
                 problem.band(hyper.weights, hyper.stretch, hyper.bend),
                 problem.rhs_for(hyper.weights),
@@ -336,14 +453,14 @@ class MCElmap:
                     stretch=hyper.stretch,
                     bend=hyper.bend,
                     alphas=hyper.alphas,
-                    alpha_evaluations=hyper.alpha_evaluations if held is None else 0,
+                    alpha_evaluations=hyper.alpha_evaluations,
                 )
             )
             if reassigned == 0:
                 converged = True
                 break
             labels = new_labels
-        if held is None and fixed is not None:
+        if fixed is not None:
             betas = scaling_factors(demonstration_residuals(ops, stats, start))
         if not converged:
             logger.info(
@@ -351,7 +468,24 @@ class MCElmap:
                 self.max_iter,
                 history[-1].n_reassigned,
             )
-        return _EMResult(nodes=nodes, history=history, converged=converged, betas=betas)
+            stats = cluster_statistics(data, new_labels, m)
+        return _EMResult(
+            nodes=nodes,
+            history=history,
+            converged=converged,
+            betas=betas,
+            statistics=stats,
+            gains=hyper.gains,
+            validation_score=hyper.validation_score,
+        )
+
+    def _alpha_search(self) -> tuple[int, float]:
+        """The alpha grid's divisions and the final step, defaults per weighting."""
+        divisions, tol = _ALPHA_SEARCH[self.weighting == "validated"]
+        return (
+            divisions if self.alpha_divisions is None else self.alpha_divisions,
+            tol if self.alpha_tol is None else self.alpha_tol,
+        )
 
     def _fixed_weights(self) -> np.ndarray | None:
         if isinstance(self.weighting, str):
@@ -377,16 +511,10 @@ class MCElmap:
                 edge_energy(nodes),
                 rib_energy(nodes),
             )
-        residuals, stretch_norm, bend_norm = terms
+        gains = (float(self.stretch_gain), float(self.bend_gain))
 
         def smoothing(weights: np.ndarray) -> tuple[float, float]:
-            auto = smoothing_coefficients(
-                weights, residuals, stretch_norm, bend_norm, self.stretch_gain, self.bend_gain
-            )
-            return (
-                auto[0] if self.stretch == "auto" else float(self.stretch),
-                auto[1] if self.bend == "auto" else float(self.bend),
-            )
+            return self._smoothing(weights, terms, gains)
 
         fixed = self._fixed_weights()
         alphas, evaluations = None, 0
@@ -412,11 +540,47 @@ class MCElmap:
                 return float(a @ (y * y).sum(axis=1) - 2.0 * (c * y).sum())
 
             start = None if previous is None else previous.alphas
-            search = minimize_on_simplex(objective, self.alpha_divisions, self.alpha_tol, start)
+            search = minimize_on_simplex(objective, *self._alpha_search(), start)
             alphas, evaluations = search.alphas, search.n_evaluations
             weights = weights_from_alphas(alphas, betas)
         stretch, bend = smoothing(weights)
-        return _Hyperparameters(weights, stretch, bend, alphas, evaluations, terms)
+        return _Hyperparameters(weights, stretch, bend, alphas, evaluations, terms, gains)
+
+    def _tune_validated(self, betas: np.ndarray, stats: ClusterStatistics) -> _Hyperparameters:
+        """Alpha and the gain by the held-out criterion, for this clustering; eqs.
+        (calc-lambda), (calc-mu) read the initial guess."""
+        reference = self._reference
+        problems = HeldOutProblems(
+            self._ops, stats, self._ends, float((self._data.points**2).sum()), reference
+        )
+        divisions, tol = self._alpha_search()
+        search = validated_search(
+            problems, betas, np.asarray(self.gains, dtype=np.float64), divisions, tol
+        )
+        weights = weights_from_alphas(search.alphas, betas)
+        terms = _SmoothingTerms(
+            approximation_residuals(self._ops, stats, reference),
+            edge_energy(reference),
+            rib_energy(reference),
+        )
+        gains = (search.gain, search.gain)
+        stretch, bend = self._smoothing(weights, terms, gains)
+        return _Hyperparameters(
+            weights, stretch, bend, search.alphas, search.n_candidates, terms, gains,
+            search.score,
+        )  # fmt: skip
+
+    def _smoothing(
+        self, weights: np.ndarray, terms: _SmoothingTerms, gains: tuple[float, float]
+    ) -> tuple[float, float]:
+        """lambda and mu: eqs. (calc-lambda), (calc-mu) unless fixed by the parameters."""
+        auto = smoothing_coefficients(
+            weights, terms.residuals, terms.edge_energy, terms.rib_energy, *gains
+        )
+        return (
+            auto[0] if self.stretch == "auto" else float(self.stretch),
+            auto[1] if self.bend == "auto" else float(self.bend),
+        )
 
 
 class _SmoothingTerms(NamedTuple):
@@ -435,7 +599,9 @@ class _Hyperparameters:
     bend: float
     alphas: np.ndarray | None
     alpha_evaluations: int
-    smoothing_terms: _SmoothingTerms | None = None
+    smoothing_terms: _SmoothingTerms
+    gains: tuple[float, float]
+    validation_score: float | None = None
 
 
 @dataclass(frozen=True)
@@ -444,3 +610,6 @@ class _EMResult:
     history: list[IterationRecord]
     converged: bool
     betas: np.ndarray
+    statistics: ClusterStatistics
+    gains: tuple[float, float]
+    validation_score: float | None

@@ -8,6 +8,7 @@ from mcelmap import Constraint, IterationRecord, MCElmap, NotFittedError, refere
 from mcelmap.clustering import nearest_nodes
 from mcelmap.demonstrations import resample
 from mcelmap.tuning import minimize_on_simplex, simplex_grid
+from mcelmap.validation import SingleDemonstrationWarning
 from tests.conftest import random_demos
 
 
@@ -38,7 +39,13 @@ def test_em_matches_the_literal_dense_algorithm(lasa):
     init = np.mean([resample(d, 100) for d in demos], axis=0)
     for weighting in ["cartesian", "beta-only"]:
         for update in ["initial", "every-iteration"]:
-            model = MCElmap(weighting=weighting, max_iter=4, smoothing_update=update)
+            # The dense reference is the paper's literal formulation: as-printed coordinates.
+            model = MCElmap(
+                weighting=weighting,
+                max_iter=4,
+                smoothing_update=update,
+                coordinate_scale="as-printed",
+            )
             model.fit(demos, cons)
             dense_weighting = (1.0, 0.0, 0.0) if weighting == "cartesian" else weighting
             dense = reference.fit(
@@ -136,7 +143,8 @@ def test_energy_history_is_recorded_and_consistent(lasa):
 
 def test_single_demonstration_and_one_dimension():
     t = np.linspace(0, 1, 50)
-    model = MCElmap(n_nodes=10).fit([np.sin(3 * t)])
+    with pytest.warns(SingleDemonstrationWarning):
+        model = MCElmap(n_nodes=10).fit([np.sin(3 * t)])
     assert model.nodes_.shape == (10, 1)
     assert np.isfinite(model.nodes_).all()
 

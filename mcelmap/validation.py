@@ -1,0 +1,281 @@
+"""The validated tuning: alpha and the smoothing gain chosen by leave-one-demonstration-out.
+
+Why a new criterion
+-------------------
+The paper's eq. (alphas) scores a candidate alpha by sum_j J_X(D_j) of the map fitted to the
+same demonstrations. Putting all weight on the Cartesian term minimises exactly that residual,
+so the search ends at w = (1, 0, 0) on every input (measured: 25 of 25 LASA shapes, every
+RAIL fit); and it leaves the smoothing gains lambda_0, mu_0 to a guess. Scored on the
+training demonstrations themselves, any criterion also prefers the least smoothing.
+
+The criterion
+-------------
+Leave one demonstration out: for every demonstration j, the model of the other demonstrations
+reproduces the skill pinned at D_j's first and last samples, and is scored by how far D_j's
+samples lie from it. The clustering is held (the settled clustering of a Cartesian map, see
+:meth:`mcelmap.MCElmap.fit`), so the model without D_j is the M-step over the cluster
+statistics minus D_j's share, and all N held-out reproductions of all candidates are banded
+solves (:func:`solve_pinned_ends`), batched:
+
+    C(alpha, g) = sum_j sum_{s in D_j} || y^(-j)_{k(s)} - x_s ||^2  /  sum_j T_j
+
+where k(s) is the node sample s is clustered to and y^(-j) solves eq. (opt) with the weights
+w = alpha / beta (normalised), lambda = g (w . u^(-j)) / ||E y0||^2 and
+mu = g (w . u^(-j)) / ||R y0||^2 (eqs. calc-lambda, calc-mu at the initial guess y0, with the
+approximation residuals u^(-j) of the held-out statistics), pinned at D_j's ends.
+:attr:`ValidationResult.score` is sqrt(C): an RMS distance in the data's units. The
+criterion is time-free: a sample is compared with the node it is clustered to, not with the
+node of its time index. Alpha is searched with alpha_X >= the search's final step, since
+the unpinned fit needs w_X > 0.
+
+Measured before choosing it (``reproduce`` from each demonstration's own ends; RAIL pressing
+users 1..8, LASA's 25 shapes with the paper's pins, against Cartesian and uniform maps at
+gain 2, whose mean Fréchet / SSE / angular distance are 3.22 / 1184 / 0.185 and
+3.20 / 1162 / 0.183):
+
+* time-aligned instead (the held-out demonstration resampled to the nodes by time, MCCB's
+  meta-objective held out): LASA 3.24 / 1092 / 0.176, but on RAIL pressing it chose
+  tangent-heavy weights whose reproductions pass 10-25 mm above the first button in all 47
+  start-pose fits: the users press at different times, and a mean in time has no dip;
+* time-free (this one): LASA 3.16 / 1133 / 0.176; all 47 pressing reproductions of the
+  start-pose fits come down at least 5 mm into the first cap (geometrically: within its
+  radius, below 9 mm above the marker); in the placement groups (three start poses 15-30 cm
+  apart in one model) it prefers shape weights (w_X < 0.01) that carry the demonstrations'
+  shape to a new start better, and none comes that low;
+* tuned inside the EM instead of on a settled clustering: at the initial guess's clustering
+  LASA SSE was 30% higher; re-chosen at every iteration the clustering never settled.
+
+With a single demonstration nothing can be left out: it is scored against its own
+reproduction (in-sample), and :class:`SingleDemonstrationWarning` says so.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from mcelmap import _banded
+from mcelmap.clustering import ClusterStatistics
+from mcelmap.problem import NodeOperators
+from mcelmap.tuning import simplex_grid
+
+#: Default candidate smoothing gains (lambda_0 = mu_0 = g): 0.01 .. 10, 2 per decade.
+DEFAULT_GAINS = tuple(float(g) for g in np.round(np.logspace(-2, 1, 7), 6))
+
+_DIRECTIONS = np.array(
+    [[1, -1, 0], [-1, 1, 0], [1, 0, -1], [-1, 0, 1], [0, 1, -1], [0, -1, 1]], dtype=np.float64
+)
+
+
+class SingleDemonstrationWarning(UserWarning):
+    """The validated tuning had one demonstration, so it could only score in-sample."""
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """The chosen alpha (3,) and gain, the score sqrt(C) (data units) and the work done."""
+
+    alphas: np.ndarray
+    gain: float
+    score: float
+    n_candidates: int
+    held_out: bool
+
+
+def solve_pinned_ends(band: np.ndarray, rhs: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Batched minimisers of y' H y - 2 b' y with the first and last node pinned.
+
+    Parameters
+    ----------
+    band:
+        (B, 3, M) upper bands of symmetric positive definite H (LAPACK's upper form, see
+        :mod:`mcelmap.problem`), half-bandwidth 2.
+    rhs:
+        (B, M, d) right-hand sides b.
+    ends:
+        (B, 2, d) the pinned first and last nodes.
+
+    Returns
+    -------
+    (B, M, d) the solutions, NaN where H is not positive definite. The free block, nodes
+    1..M-2, is factorised by a banded Cholesky in the compiled kernel :mod:`mcelmap._banded`.
+    """
+    band = np.ascontiguousarray(band, dtype=np.float64)
+    y = np.empty(rhs.shape)
+    _banded.solve_pinned_ends(
+        band,
+        np.ascontiguousarray(rhs, dtype=np.float64),
+        np.ascontiguousarray(ends, dtype=np.float64),
+        y,
+    )
+    return y
+
+
+class HeldOutProblems:
+    """The N held-out M-steps of one clustering, ready to score many (alpha, gain) at once.
+
+    Parameters
+    ----------
+    ops:
+        The map's operators.
+    stats:
+        The clustering's per-demonstration statistics.
+    ends:
+        (N, 2, d) each demonstration's first and last sample (the held-out reproduction's
+        pins).
+    squared_norm:
+        sum over all samples of ||x_s||^2 (the criterion's constant term).
+    reference:
+        (M, d) the map at which eqs. (calc-lambda), (calc-mu) are read (the initial guess).
+    """
+
+    def __init__(
+        self,
+        ops: NodeOperators,
+        stats: ClusterStatistics,
+        ends: np.ndarray,
+        squared_norm: float,
+        reference: np.ndarray,
+    ) -> None:
+        self.ops = ops
+        n_demos = stats.demo_counts.shape[0]
+        self.held_out = n_demos > 1
+        counts, sums = stats.demo_counts, stats.demo_sums  # (N, M), (3, N, M, d)
+        if self.held_out:
+            train_counts = counts.sum(axis=0)[None] - counts
+            train_sums = sums.sum(axis=1)[:, None] - sums
+        else:
+            train_counts, train_sums = counts, sums
+        # (N, 3, 3, M) the Gram band of each coordinate for each held-out statistic.
+        self.grams = np.stack([ops.gram_bands(c**2) for c in train_counts])
+        # (N, 3, M, d) A_k' W K g_k for each held-out statistic.
+        self.rhs = np.stack(
+            [
+                ops.apply_transpose(train_counts[j][None, :, None] * train_sums[:, j])
+                for j in range(n_demos)
+            ]
+        )
+        coords = ops.apply(reference)  # (3, M, d)
+        diff = train_counts[None, :, :, None] * coords[:, None] - train_sums  # (3, N, M, d)
+        self.residuals = (diff**2).sum(axis=(2, 3)).T  # (N, 3) u_k of each held-out model
+        self.edge = float((np.diff(reference, axis=0) ** 2).sum())
+        self.rib = float((np.diff(reference, n=2, axis=0) ** 2).sum())
+        self.ends = ends
+        self.counts = counts  # (N, M): the scored demonstration's own share of each cluster
+        self.sums = sums[0]  # (N, M, d)
+        self.squared_norm = squared_norm
+        self.n_samples = float(counts.sum())
+
+    def smoothing(self, weights: np.ndarray, gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(C, N) lambda and mu for (C, 3) weights and (C,) gains."""
+        approximation = weights @ self.residuals.T  # (C, N)
+        stretch = gains[:, None] * approximation / self.edge if self.edge > 0 else gains[:, None]
+        bend = gains[:, None] * approximation / self.rib if self.rib > 0 else gains[:, None]
+        return np.broadcast_to(stretch, approximation.shape), np.broadcast_to(
+            bend, approximation.shape
+        )
+
+    def score(self, weights: np.ndarray, gains: np.ndarray) -> np.ndarray:
+        """(C,) the criterion C for (C, 3) normalised weights and (C,) gains (squared units)."""
+        n_cand, n_demos = len(weights), len(self.ends)
+        stretch, bend = self.smoothing(weights, gains)
+        band = (
+            np.einsum("ck,nkbm->cnbm", weights, self.grams)
+            + stretch[..., None, None] * self.ops.stretch_band
+            + bend[..., None, None] * self.ops.bend_band
+        )
+        rhs = np.einsum("ck,nkmd->cnmd", weights, self.rhs)
+        m = self.ops.n_nodes
+        ends = np.broadcast_to(self.ends, (n_cand, *self.ends.shape))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            y = solve_pinned_ends(
+                band.reshape(n_cand * n_demos, 3, m),
+                rhs.reshape(n_cand * n_demos, m, -1),
+                ends.reshape(n_cand * n_demos, 2, -1),
+            ).reshape(n_cand, n_demos, m, -1)
+        # sum_s ||y_k(s) - x_s||^2 = sum_i n_i |y_i|^2 - 2 y_i . S_i + sum_s |x_s|^2
+        total = (
+            np.einsum("nm,cnm->c", self.counts, (y * y).sum(axis=3))
+            - 2.0 * np.einsum("nmd,cnmd->c", self.sums, y)
+            + self.squared_norm
+        )
+        # Rounding can take an exact fit a hair below 0; a singular candidate is out.
+        return np.where(np.isfinite(total), np.maximum(total, 0.0), np.inf) / self.n_samples
+
+
+def validated_search(
+    problems: HeldOutProblems,
+    betas: np.ndarray,
+    gains: np.ndarray,
+    alpha_divisions: int,
+    alpha_tol: float,
+    start: tuple[np.ndarray, float] | None = None,
+) -> ValidationResult:
+    """Minimise C over alpha on the simplex (w = alpha / beta) and the gain.
+
+    Without ``start``: every alpha of the simplex grid in steps of 1 / ``alpha_divisions``
+    with every gain of ``gains``, in one batch. Then (or from ``start``, a previous
+    iteration's choice, with small steps) a pattern search: the six lattice moves e_a - e_b
+    of alpha and a step of log(gain) up and down, all neighbours in one batch, halving both
+    steps when none improves, until the alpha step is below ``alpha_tol``. Gains stay within
+    the range of ``gains``.
+    """
+    gains = np.asarray(gains, dtype=np.float64)
+    low, high = float(gains.min()), float(gains.max())
+    log_step = float(np.diff(np.log(gains)).min()) / 2 if gains.size > 1 else 0.0
+    evaluated = 0
+
+    def on_simplex(alphas: np.ndarray) -> np.ndarray:
+        # alpha_X >= alpha_tol: a map without pins (the fit itself) needs w_X > 0.
+        alphas = np.clip(alphas, [alpha_tol, 0.0, 0.0], 1.0)
+        return alphas / alphas.sum(axis=1, keepdims=True)
+
+    def evaluate(alphas: np.ndarray, gain_values: np.ndarray) -> np.ndarray:
+        nonlocal evaluated
+        evaluated += len(alphas)
+        raw = alphas / betas
+        return problems.score(raw / raw.sum(axis=1, keepdims=True), gain_values)
+
+    step = 0.5 / alpha_divisions
+    if start is None:
+        grid = on_simplex(simplex_grid(alpha_divisions))
+        alphas = np.repeat(grid, gains.size, axis=0)
+        gain_values = np.tile(gains, len(grid))
+        values = evaluate(alphas, gain_values)
+        best = int(np.argmin(values))
+        point, gain, value = alphas[best], float(gain_values[best]), float(values[best])
+    else:
+        point, gain = np.asarray(start[0], dtype=np.float64), float(start[1])
+        value = float(evaluate(point[None], np.array([gain]))[0])
+        # A refinement: start where the last search ended, a few halvings above its end.
+        shrink = 4.0 * alpha_tol / step
+        step, log_step = step * shrink, log_step * shrink
+    while step >= alpha_tol:
+        moves = np.vstack([point[None], point + step * _DIRECTIONS])
+        moves = on_simplex(moves[(moves >= -1e-12).all(axis=1)])
+        factors = np.exp(np.array([-log_step, 0.0, log_step]))
+        alphas = np.repeat(moves, factors.size, axis=0)
+        gain_values = np.clip(np.tile(gain * factors, len(moves)), low, high)
+        values = evaluate(alphas, gain_values)
+        best = int(np.argmin(values))
+        if values[best] < value:
+            point, gain, value = alphas[best], float(gain_values[best]), float(values[best])
+        else:
+            step, log_step = step / 2, log_step / 2
+    if not problems.held_out:
+        warnings.warn(
+            "weighting='validated' got one demonstration: nothing to leave out, so it was "
+            "scored against its own reproduction, which favours the least smoothing; give two "
+            "or more demonstrations, or fixed weights and gains",
+            SingleDemonstrationWarning,
+            stacklevel=4,
+        )
+    return ValidationResult(
+        alphas=point,
+        gain=gain,
+        score=float(np.sqrt(value)),
+        n_candidates=evaluated,
+        held_out=problems.held_out,
+    )
