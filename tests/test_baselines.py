@@ -42,7 +42,7 @@ from tests.conftest import random_demos
 
 N_NODES = 100
 TOL = 1e-9
-ELMAP_METHODS = ("mc-elmap", "beta-only", "uniform", "cartesian")
+ELMAP_METHODS = ("mc-elmap", "mc-elmap/paper-alpha", "authors", "beta-only", "uniform", "cartesian")
 BASELINES = tuple(m for m in METHODS if m not in ELMAP_METHODS)
 # Methods that take pins of any node (via-points) and of some dimensions only.
 VIA_METHODS = tuple(m for m in METHODS if m != "dmp")
@@ -84,8 +84,8 @@ def dmp_goal_tolerance(demos, relative: float = 1e-3) -> float:
 
 # ---------------------------------------------------------------------- the registry
 def test_methods_are_listed_in_order():
-    assert METHODS[:6] == ("mc-elmap", "beta-only", "uniform", "cartesian", "mccb", "lte")
-    assert METHODS[6:] == (("dmp", "promp") if MOVEMENT_PRIMITIVES_AVAILABLE else ())
+    assert METHODS[:8] == (*ELMAP_METHODS, "mccb", "lte")
+    assert METHODS[8:] == (("dmp", "promp") if MOVEMENT_PRIMITIVES_AVAILABLE else ())
 
 
 @pytest.mark.parametrize("name", METHODS)
@@ -96,16 +96,25 @@ def test_make_method_gives_an_unfitted_path_method(name):
 
 
 def test_elmap_names_map_to_the_library_weightings():
-    expected = {"mc-elmap": "auto", "beta-only": "beta-only", "uniform": "uniform"}
-    expected["cartesian"] = "cartesian"
-    for name, weighting in expected.items():
+    expected = {
+        "mc-elmap": ("validated", "per-node"),
+        "mc-elmap/paper-alpha": ("auto", "as-printed"),
+        "authors": ("authors", "per-node"),
+        "beta-only": ("beta-only", "as-printed"),
+        "uniform": ("uniform", "as-printed"),
+        "cartesian": ("cartesian", "per-node"),
+    }
+    for name, (weighting, scale) in expected.items():
         model = make_method(name)
         assert type(model) is MCElmap and model.weighting == weighting
+        assert model.coordinate_scale == scale
 
 
 @pytest.mark.parametrize("name", ["nope", "MCCB", "", None, 3])
 def test_unknown_method_names_the_valid_ones(name):
-    with pytest.raises(ConfigurationError, match="valid methods: mc-elmap, beta-only") as info:
+    with pytest.raises(
+        ConfigurationError, match="valid methods: mc-elmap, mc-elmap/paper-alpha"
+    ) as info:
         make_method(name)
     assert all(m in str(info.value) for m in METHODS)
 

@@ -4,20 +4,29 @@
 >>> model = make_method("mccb", n_nodes=100).fit(demos)      # demos: list of (T_i, d) arrays
 >>> path = model.reproduce([Constraint(0, start), Constraint(-1, goal)])   # (100, d)
 
-Methods (:data:`METHODS`, in this order):
+Methods (:data:`METHODS`, in this order), the three faces of MC-Elmap first:
 
-* ``"mc-elmap"``: :class:`~mcelmap.MCElmap` with ``weighting="auto"``;
-* ``"beta-only"``, ``"uniform"``, ``"cartesian"``: MCElmap with that weighting;
+* ``"mc-elmap"``: :class:`~mcelmap.MCElmap` as it comes, ``weighting="validated"`` on
+  per-node coordinates (alpha and the smoothing gain chosen by leave-one-demonstration-out);
+* ``"mc-elmap/paper-alpha"``: the paper's equations as printed, ``weighting="auto"`` (eq.
+  alphas) on as-printed coordinates; its search ends at w = (1, 0, 0), see
+  :mod:`mcelmap.validation`;
+* ``"authors"``: ``weighting="authors"``, what the authors' published code computes
+  (:mod:`mcelmap.authors`);
+* ``"beta-only"``: alpha fixed at 1/3 with the beta scaling on this package's EM, as-printed
+  coordinates; ``"uniform"`` (w = 1/3 each, as-printed, the paper's "Uni") and
+  ``"cartesian"`` (w = (1, 0, 0)), gains 2;
 * ``"mccb"``: :class:`~mcelmap.baselines.mccb.MCCB` (Ravichandar et al., ICRA 2019);
 * ``"lte"``: :class:`~mcelmap.baselines.lte.LTE` (Nierhoff, Hirche, Nakamura, 2016);
 * ``"dmp"``, ``"promp"``: :class:`~mcelmap.baselines.dmp.DMP` and
   :class:`~mcelmap.baselines.promp.ProMP`, wrapping the ``movement_primitives`` package; listed
   only when it (and its import dependency ``pytransform3d``) is installed.
 
-Each MC-Elmap name but ``cartesian`` also comes as ``"<name>/per-node"``
-(:data:`PER_NODE_METHODS`): the same weighting with ``coordinate_scale="per-node"``, the
-demonstrations' differential coordinates rescaled to the node spacing. :data:`ALL_METHODS` is
-:data:`METHODS` followed by those.
+``beta-only`` and ``uniform`` also come as ``"<name>/per-node"`` (:data:`PER_NODE_METHODS`):
+the same weighting with ``coordinate_scale="per-node"``, the demonstrations' differential
+coordinates rescaled to the node spacing. :data:`ALL_METHODS` is :data:`METHODS` followed by
+those. Any other variant is a name with parameters, e.g. ``make_method("mc-elmap/paper-alpha",
+params={"coordinate_scale": "per-node"})``.
 
 The baselines accept :class:`~mcelmap.Constraint` pins only (MCElmap also takes tolerance
 constraints) and raise :class:`~mcelmap.ConstraintError` naming the class of any other.
@@ -59,10 +68,12 @@ def _movement_primitives_available() -> bool:
 
 MOVEMENT_PRIMITIVES_AVAILABLE: bool = _movement_primitives_available()
 _ELMAP_WEIGHTINGS = {
-    "mc-elmap": "auto",
-    "beta-only": "beta-only",
-    "uniform": "uniform",
-    "cartesian": "cartesian",
+    "mc-elmap": {"weighting": "validated"},
+    "mc-elmap/paper-alpha": {"weighting": "auto", "coordinate_scale": "as-printed"},
+    "authors": {"weighting": "authors"},
+    "beta-only": {"weighting": "beta-only", "coordinate_scale": "as-printed"},
+    "uniform": {"weighting": "uniform", "coordinate_scale": "as-printed"},
+    "cartesian": {"weighting": "cartesian"},
 }
 _OPTIONAL = ("dmp", "promp")
 METHODS: tuple[str, ...] = (
@@ -75,7 +86,7 @@ METHODS: tuple[str, ...] = (
 
 PER_NODE_SUFFIX = "/per-node"
 PER_NODE_METHODS: tuple[str, ...] = tuple(
-    f"{name}{PER_NODE_SUFFIX}" for name in ("mc-elmap", "beta-only", "uniform")
+    f"{name}{PER_NODE_SUFFIX}" for name in ("beta-only", "uniform")
 )
 ALL_METHODS: tuple[str, ...] = (*METHODS, *PER_NODE_METHODS)
 
