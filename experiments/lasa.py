@@ -55,6 +55,7 @@ from experiments.cli import parse_names
 from experiments.data import mccb_reference
 from experiments.data.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
 from experiments.files import write_csv_atomically, write_text_atomically
+from experiments.fit_summary import FIT_COLUMNS, fit_summary
 from experiments.lasa_report import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, PathMethod, make_method
@@ -77,7 +78,7 @@ METRICS = (*PAIR_METRICS, "jerk")
 #: 7); ``node_x``/``node_y``: the reproduction (per-demo: the one of demonstration 1).
 COLUMNS = (
     "protocol", "shape", "method", *METRICS, "fit_seconds", "reproduce_seconds", "n_paths",
-    "w_x", "w_t", "w_l", "n_iter", "converged", "error", *(f"node_{k}" for k in ("x", "y")),
+    *FIT_COLUMNS, "n_iter", "converged", "error", *(f"node_{k}" for k in ("x", "y")),
 )  # fmt: skip
 
 #: The MCCB check's metrics: ours (``mcelmap.metrics``) -> the published file's name.
@@ -148,9 +149,7 @@ def run_shape(shape: str, methods: tuple[str, ...], protocol: str = "paper") -> 
             continue
         row.update(scores)
         row["n_paths"] = len(paths)
-        weights = getattr(model, "weights_", None)
-        if weights is not None:
-            row["w_x"], row["w_t"], row["w_l"] = (float(w) for w in weights)
+        row.update(fit_summary(model))
         row["n_iter"] = getattr(model, "n_iter_", "")
         row["converged"] = getattr(model, "converged_", "")
         # The path itself, so the figures can be redrawn from the CSV alone.

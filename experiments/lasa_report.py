@@ -21,6 +21,7 @@ from matplotlib.ticker import FormatStrFormatter  # noqa: E402
 
 from experiments.data.lasa import load_shape  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
+from experiments.fit_summary import FIT_COLUMNS, format_number, format_triple  # noqa: E402
 
 PROTOCOL_DIRS = ("paper", "per-demo")
 MCCB_CHECK_DIR = "mccb-check"
@@ -441,6 +442,7 @@ def protocol_section(folder: Path, protocol: str) -> tuple[str, list[dict], dict
             for k in ALL_METRICS
         ],  # fmt: skip
     )
+    hyperparameters = fitted_hyperparameters_table(rows, methods)
     failures = [r for r in rows if r["error"]]
     failure_text = (
         "\n".join(f"- {r['method']} on {r['shape']}: {r['error']}" for r in failures)
@@ -472,6 +474,15 @@ duration of 1), averaged over the reproductions. Lower is better everywhere. Per
 
 {table_one_section(rows, shapes, methods)}
 
+### Fitted hyperparameters
+
+Median over the shapes of each fitted value: w (normalised to sum 1), alpha, beta, lambda
+and mu (as fitted: they scale with the cluster sizes and the data's units), the gains
+lambda_0, mu_0, the held-out RMS distance of the validated choice (mm); and NShape's weights
+(the paper reports (0.01, 0.07, 0.92) for its auto weighting).
+
+{hyperparameters}
+
 ### Failures
 
 {failure_text}
@@ -481,6 +492,34 @@ duration of 1), averaged over the reproductions. Lower is better everywhere. Per
 ![shapes]({protocol}/shapes.png)
 """
     return text, rows, info
+
+
+def fitted_hyperparameters_table(rows, methods) -> str:
+    """Per method with fitted hyperparameters: their medians over the shapes, NShape's w."""
+    table = []
+    for method in methods:
+        fitted = [r for r in rows if r["method"] == method and r.get("w_x") not in ("", None)]
+        if not fitted:
+            continue
+        median = {
+            column: float(np.median([float(r[column]) for r in fitted]))
+            for column in FIT_COLUMNS
+            if all(r.get(column) not in ("", None) for r in fitted)
+        }
+        nshape = next((r for r in fitted if r["shape"] == "NShape"), {})
+        table.append(
+            [
+                method,
+                format_triple(median, "w"),
+                format_triple(median, "alpha"),
+                format_triple(median, "beta"),
+                *(format_number(median.get(k, "")) for k in FIT_COLUMNS[9:]),
+                format_triple(nshape, "w"),
+            ]
+        )
+    header = ["method", "w", "alpha", "beta", "lambda", "mu", "lambda_0", "mu_0",
+              "held-out RMS (mm)", "NShape w"]  # fmt: skip
+    return _table(header, table) if table else "No method with fitted weights was run."
 
 
 def mccb_summary(rows) -> dict:

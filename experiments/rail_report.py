@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 
 from experiments.episodes import EpisodeOutcome, result_columns  # noqa: E402
 from experiments.files import write_csv_atomically  # noqa: E402
+from experiments.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
 
 SKILL_SIGNALS = {
     "press": ("button_travel", "button travel (mm)", 1e3),
@@ -363,6 +364,21 @@ def _grouping_text(options, fits: dict) -> str:
     return "\n".join(lines)
 
 
+def fit_table_cells(summary: dict) -> dict[str, str]:
+    """A fit's hyperparameters as report cells: w, alpha, beta, lambda, mu, gains, RMS."""
+    return {
+        "w (X, T, L)": format_triple(summary, "w"),
+        "alpha": format_triple(summary, "alpha"),
+        "beta": format_triple(summary, "beta"),
+        "lambda": format_number(summary["stretch"]),
+        "mu": format_number(summary["bend"]),
+        "gains (lambda_0, mu_0)": ", ".join(
+            format_number(summary[k]) for k in ("stretch_gain", "bend_gain") if summary[k] != ""
+        ),
+        "held-out RMS (m)": format_number(summary["validation_rms"]),
+    }
+
+
 def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: float) -> None:
     out = options.out
     write_sorted_csv(outcomes, options.skill, out / "results.csv")
@@ -376,7 +392,7 @@ def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: f
     fit_rows = [
         {"group": g, "method": m, "config": c, "start pose": s,
          "demonstrations": len(v["train"]), "fit seconds": f"{v['seconds']:.3f}",
-         "weights": " ".join(f"{w:.3f}" for w in getattr(v["model"], "weights_", []))}
+         **fit_table_cells(fit_summary(v["model"]))}
         for (g, c, s, m), v in sorted(fits.items(), key=lambda kv: (_group_rank(kv[0][0]),
                                                                     kv[0][3], *kv[0][1:3]))
     ]  # fmt: skip

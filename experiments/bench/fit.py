@@ -3,9 +3,12 @@
 Measured in one run, on one core:
 
 * every weighting on each of the paper's 25 LASA shapes (7 demos of 1000 points, 100 nodes,
-  start and end constrained, 10 EM iterations): one fit's seconds per shape is the minimum of
-  ``--repeats`` runs; the table gives the median, min and max over the shapes;
-* the same fits by :mod:`mcelmap.reference` (dense K, W and operators, one clarabel QP per
+  at most 10 EM iterations), as a user calls it: ``fit(demos)``, then ``reproduce`` with the
+  paper's start and end pins; the seconds of the fit, of the reproduction and of both per
+  shape are each the minimum of ``--repeats`` runs; the table gives the median, min and max
+  over the shapes of fit + reproduce, and the medians of each part;
+* for the weightings the dense reference implements, the fit with the pins inside it (the
+  problem :mod:`mcelmap.reference` solves: dense K, W and operators, one clarabel QP per
   M-step, SLSQP for alpha), once per shape, and the ratio of the medians; the largest
   difference between the two maps (relative to the demonstrations' extent) is reported too;
 * growth with N (demos), T (samples per demo) and M (nodes) for a fixed weighting, with the
@@ -29,12 +32,14 @@ from experiments.files import write_text_atomically
 from mcelmap import MCElmap, reference
 from mcelmap.demonstrations import resample
 
-WEIGHTINGS = ("auto", "beta-only", "uniform", "cartesian")
+WEIGHTINGS = ("validated", "auto", "beta-only", "authors", "uniform", "cartesian")
 DENSE_WEIGHTINGS = {"auto": "auto", "beta-only": "beta-only", "uniform": (1 / 3,) * 3,
                     "cartesian": (1.0, 0.0, 0.0)}  # fmt: skip
 N_NODES = 100
 MAX_ITER = 10
-TARGETS = {"auto": 0.050, "beta-only": 0.050, "uniform": 0.010, "cartesian": 0.010}
+#: Targets (s) on the median fit + reproduce; None where none is set.
+TARGETS = {"validated": 0.040, "auto": 0.050, "beta-only": 0.050, "authors": None,
+           "uniform": 0.006, "cartesian": 0.006}  # fmt: skip
 GROWTH = {
     "N": (1, 2, 5, 10, 20, 50),
     "T": (100, 300, 1000, 3000, 10000),
@@ -52,10 +57,26 @@ def best_seconds(work: Callable[[], object], repeats: int) -> float:
     return min(times)
 
 
+def model(weighting: str, n_nodes: int = N_NODES) -> MCElmap:
+    # The dense reference implements the paper's as-printed coordinates.
+    scale = "as-printed" if weighting in DENSE_WEIGHTINGS else "per-node"
+    return MCElmap(n_nodes=n_nodes, weighting=weighting, max_iter=MAX_ITER, coordinate_scale=scale)
+
+
 def fast_fit(demos, weighting, n_nodes=N_NODES):
-    return MCElmap(n_nodes=n_nodes, weighting=weighting, max_iter=MAX_ITER).fit(
-        demos, paper_constraints(demos)
-    )
+    """The fit with the pins inside it: the problem the dense reference solves."""
+    return model(weighting, n_nodes).fit(demos, paper_constraints(demos))
+
+
+def fit_then_reproduce(demos, weighting) -> dict[str, float]:
+    """Seconds of fit(demos), of reproduce(pins) and of both (minimum of ``repeats`` each)."""
+    cons = paper_constraints(demos)
+    fitted = model(weighting).fit(demos)
+    return {
+        "fit": lambda: model(weighting).fit(demos),
+        "reproduce": lambda: fitted.reproduce(cons),
+        "fit_reproduce": lambda: model(weighting).fit(demos).reproduce(cons),
+    }
 
 
 def dense_fit(demos, weighting):
@@ -73,22 +94,24 @@ def bench_shapes(shapes, repeats: int, dense: bool) -> dict:
     results: dict[str, dict] = {}
     lasa = {name: load_shape(name) for name in shapes}
     for weighting in WEIGHTINGS:
-        fast, slow, deviation = [], [], []
+        parts: dict[str, list[float]] = {"fit": [], "reproduce": [], "fit_reproduce": []}
+        slow, deviation = [], []
         for name in tqdm(shapes, desc=f"fit {weighting}", leave=False):
             demos = lasa[name]
-            fast.append(best_seconds(lambda d=demos, w=weighting: fast_fit(d, w), repeats))
-            if dense:
+            for part, work in fit_then_reproduce(demos, weighting).items():
+                parts[part].append(best_seconds(work, repeats))
+            if dense and weighting in DENSE_WEIGHTINGS:
                 start = time.perf_counter()
                 dense_nodes = dense_fit(demos, weighting)
                 slow.append(time.perf_counter() - start)
                 extent = float(np.ptp(np.vstack(demos), axis=0).max())
                 gap = np.abs(fast_fit(demos, weighting).nodes_ - dense_nodes).max()
                 deviation.append(float(gap / extent))
-        entry = {
-            "fast_seconds": summary(fast),
-            "per_shape_fast": dict(zip(shapes, fast, strict=True)),
-        }
-        if dense:
+        entry = {f"{part}_seconds": summary(values) for part, values in parts.items()}
+        entry["per_shape_fit_reproduce"] = dict(zip(shapes, parts["fit_reproduce"], strict=True))
+        if slow:
+            fast = [best_seconds(lambda d=lasa[s], w=weighting: fast_fit(d, w), 1) for s in shapes]
+            entry["pinned_fit_seconds"] = summary(fast)
             entry["dense_seconds"] = summary(slow)
             entry["per_shape_dense"] = dict(zip(shapes, slow, strict=True))
             entry["dense_over_fast"] = entry["dense_seconds"]["median"] / np.median(fast)
@@ -132,18 +155,25 @@ def bench_growth(weighting: str, repeats: int) -> dict:
 
 
 def print_report(shapes_result: dict, growth: dict | None) -> None:
-    print(f"\nOne fit on the LASA shapes ({N_NODES} nodes, {MAX_ITER} EM iterations), seconds")
-    print(f"{'weighting':<10} {'median':>8} {'min':>8} {'max':>8} {'target':>7}"
-          f" {'dense med':>10} {'ratio':>7} {'max |dy|':>9}")  # fmt: skip
+    print(
+        f"\nfit(demos) then reproduce(pins) on the LASA shapes ({N_NODES} nodes, at most "
+        f"{MAX_ITER} EM iterations), seconds; fit + reproduce: median, min, max, target"
+    )
+    print(f"{'weighting':<10} {'fit':>8} {'repro':>8} {'f+r med':>8} {'min':>8} {'max':>8}"
+          f" {'target':>7} {'pinned':>8} {'dense':>8} {'ratio':>7} {'max |dy|':>9}")  # fmt: skip
     for weighting, entry in shapes_result.items():
-        fast = entry["fast_seconds"]
+        both = entry["fit_reproduce_seconds"]
+        target = TARGETS[weighting]
         line = (
-            f"{weighting:<10} {fast['median']:8.4f} {fast['min']:8.4f} {fast['max']:8.4f}"
-            f" {TARGETS[weighting]:7.3f}"
+            f"{weighting:<10} {entry['fit_seconds']['median']:8.4f}"
+            f" {entry['reproduce_seconds']['median']:8.5f} {both['median']:8.4f}"
+            f" {both['min']:8.4f} {both['max']:8.4f}"
+            f" {'-' if target is None else f'{target:.3f}':>7}"
         )
         if "dense_seconds" in entry:
+            line += f" {entry['pinned_fit_seconds']['median']:8.4f}"
             line += (
-                f" {entry['dense_seconds']['median']:10.3f} {entry['dense_over_fast']:7.1f}"
+                f" {entry['dense_seconds']['median']:8.3f} {entry['dense_over_fast']:7.1f}"
                 f" {entry['max_relative_map_difference']:9.1e}"
             )
         print(line)

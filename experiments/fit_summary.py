@@ -1,0 +1,53 @@
+"""The fitted hyperparameters of a method, as results tables and reports show them.
+
+An MC-Elmap fit has weights w, the searched alpha, the scaling factors beta, lambda and mu,
+the smoothing gains (chosen by ``weighting="validated"``) and, when validated, the held-out
+RMS distance of the choice; a baseline has only those of them it defines (MCCB its weights).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+COORDINATES = ("x", "t", "l")
+#: Result columns of :func:`fit_summary`, in order.
+FIT_COLUMNS = (
+    *(f"w_{c}" for c in COORDINATES),
+    *(f"alpha_{c}" for c in COORDINATES),
+    *(f"beta_{c}" for c in COORDINATES),
+    "stretch", "bend", "stretch_gain", "bend_gain", "validation_rms",
+)  # fmt: skip
+_SCALARS = {
+    "stretch": "stretch_",
+    "bend": "bend_",
+    "stretch_gain": "stretch_gain_",
+    "bend_gain": "bend_gain_",
+    "validation_rms": "validation_score_",
+}
+
+
+def fit_summary(model: object) -> dict[str, float | str]:
+    """:data:`FIT_COLUMNS` of a fitted method: numbers, or "" where it has no such value."""
+    row: dict[str, float | str] = dict.fromkeys(FIT_COLUMNS, "")
+    for prefix, attribute in (("w", "weights_"), ("alpha", "alphas_"), ("beta", "betas_")):
+        values = getattr(model, attribute, None)
+        if values is not None and np.size(values) == 3:
+            for c, v in zip(COORDINATES, np.asarray(values, dtype=float), strict=True):
+                row[f"{prefix}_{c}"] = float(v)
+    for column, attribute in _SCALARS.items():
+        value = getattr(model, attribute, None)
+        if value is not None:
+            row[column] = float(value)
+    return row
+
+
+def format_triple(row: dict, prefix: str) -> str:
+    """``"(0.01, 0.07, 0.92)"`` from a row's ``<prefix>_x/_t/_l``; "" where absent."""
+    values = [row.get(f"{prefix}_{c}", "") for c in COORDINATES]
+    if any(v in ("", None) for v in values):
+        return ""
+    return "(" + ", ".join(f"{float(v):.3g}" for v in values) + ")"
+
+
+def format_number(value: float | str) -> str:
+    return "" if value in ("", None) else f"{float(value):.3g}"
