@@ -1,4 +1,4 @@
-"""Fit MC-Elmap to one LASA shape in each weighting and plot the reproductions.
+"""Fit the three faces of MC-Elmap and two fixed weightings to one LASA shape, plot them.
 
 ``python -m experiments.quickstart [--shape NShape] [--out reports/quickstart.png]``
 """
@@ -15,10 +15,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.data.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
-from mcelmap import MCElmap  # noqa: E402
+from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.metrics import frechet  # noqa: E402
 
-WEIGHTINGS = ("auto", "beta-only", "uniform", "cartesian")
+#: Method names (:mod:`mcelmap.baselines`) and line styles that keep coinciding paths visible.
+METHODS = {
+    "mc-elmap": "-",
+    "mc-elmap/paper-alpha": "--",
+    "authors": "-.",
+    "uniform": ":",
+    "cartesian": (0, (1, 3)),
+}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -30,22 +37,25 @@ def main(argv: list[str] | None = None) -> int:
     demos = load_shape(args.shape)
     constraints = paper_constraints(demos)
     start, goal = (c.point for c in constraints)
-    fig, ax = plt.subplots(figsize=(6, 5))
+    fig, ax = plt.subplots(figsize=(9, 5))
     for demo in demos:
         ax.plot(*demo.T, color="0.75", lw=1)
-    print(f"{'weighting':<10} {'w_X':>6} {'w_T':>6} {'w_L':>6} {'iters':>5} {'Frechet (mm)':>12}")
-    for weighting in WEIGHTINGS:
-        model = MCElmap(n_nodes=100, weighting=weighting).fit(demos)
+    print(f"{'method':<21} {'w_X':>6} {'w_T':>6} {'w_L':>6} {'gain':>6} {'Frechet (mm)':>12}")
+    for name, style in METHODS.items():
+        model = make_method(name, n_nodes=100).fit(demos)
         path = model.reproduce(constraints)
         distance = np.mean([frechet(path, d) for d in demos])
         weights = " ".join(f"{w:6.3f}" for w in model.weights_)
-        print(f"{weighting:<10} {weights} {model.n_iter_:5d} {distance:12.2f}")
-        ax.plot(*path.T, lw=2, label=weighting)
-    ax.plot(*start, "ko")
-    ax.plot(*goal, "kx")
-    ax.set_title(f"LASA {args.shape}: 7 demonstrations (grey) and MC-Elmap reproductions")
+        print(f"{name:<21} {weights} {model.stretch_gain_:6.3g} {distance:12.2f}")
+        ax.plot(*path.T, lw=2, ls=style, label=f"{name} ({distance:.2f} mm)")
+    ax.plot(*start, "ko", label="start (pinned)")
+    ax.plot(*goal, "kx", label="goal (pinned)")
+    ax.set_title(f"LASA {args.shape}: 7 demonstrations (grey) and reproductions")
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
     ax.set_aspect("equal")
-    ax.legend()
+    ax.legend(title="method (mean Fréchet distance)", fontsize=8, loc="upper left",
+              bbox_to_anchor=(1.02, 1.0))  # fmt: skip
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120, bbox_inches="tight")
     print(f"wrote {args.out}")
