@@ -14,6 +14,7 @@ equals an exhaustive search.
 from __future__ import annotations
 
 import copy
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,12 +99,13 @@ class ClusterStatistics:
     demo_counts: np.ndarray
     demo_sums: np.ndarray
 
-    @property
+    # Cached: the EM reads the totals several times per iteration.
+    @functools.cached_property
     def counts(self) -> np.ndarray:
         """(M,) ``diag(W)``: samples of all demonstrations per node."""
         return self.demo_counts.sum(axis=0)
 
-    @property
+    @functools.cached_property
     def sums(self) -> np.ndarray:
         """(3, M, d) ``K g``, ``K g_T``, ``K g_L``."""
         return self.demo_sums.sum(axis=1)

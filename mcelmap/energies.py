@@ -87,7 +87,12 @@ def energies(
     bend: float,
 ) -> Energies:
     """The five energy terms of eq. (opt) for a map and its clustering."""
-    approx = weights * approximation_residuals(ops, stats, nodes)
+    used = np.flatnonzero(weights)  # a coordinate of weight 0 adds nothing
+    coords = ops.apply(nodes, used)
+    approx = np.zeros(3)
+    approx[used] = weights[used] * (
+        (stats.counts[None, :, None] * coords - stats.sums[used]) ** 2
+    ).sum(axis=(1, 2))
     return Energies(
         cartesian=float(approx[0]),
         tangent=float(approx[1]),
