@@ -149,6 +149,15 @@ def compile_constraints(
         A pinned coordinate outside its own box / bounds, or a fully pinned node outside its
         ball.
     """
+    if isinstance(constraints, Constraint | BallConstraint | BoxConstraint | WorkspaceBounds):
+        raise ConstraintError(
+            f"constraints must be a list of constraints, got one {type(constraints).__name__}: "
+            f"pass [{type(constraints).__name__}(...)]"
+        )
+    if constraints is not None and not isinstance(constraints, Iterable):
+        raise ConstraintError(
+            f"constraints must be a list of constraints or None, got {type(constraints).__name__}"
+        )
     shape = (n_nodes, n_dims)
     out = ConstraintSet(
         n_nodes=n_nodes,

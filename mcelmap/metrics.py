@@ -122,6 +122,8 @@ import numbers
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from mcelmap.errors import MCElmapError
+
 __all__ = [
     "MetricInputError",
     "angular_similarity",
@@ -140,7 +142,7 @@ _DENSE_MAX_CELLS = 2**22
 _ZERO_SEGMENT_RTOL = 1e-12
 
 
-class MetricInputError(ValueError):
+class MetricInputError(MCElmapError):
     """Invalid input to a metric; the message names the argument and the problem."""
 
 

@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from mcelmap import ConfigurationError, DemonstrationError, MCElmap, MCElmapError
+from mcelmap import (
+    ConfigurationError,
+    Constraint,
+    ConstraintError,
+    DemonstrationError,
+    MCElmap,
+    MCElmapError,
+)
 from tests.conftest import random_demos
 
 GOOD = random_demos(np.random.default_rng(0), n_demos=2, length=50, dims=2)
@@ -69,3 +76,19 @@ def test_one_dimensional_arrays_are_single_feature_demonstrations():
     model = MCElmap(n_nodes=8, weighting="uniform").fit([np.sin(np.linspace(0, 3, 40))])
     assert model.nodes_.shape == (8, 1)
     assert model.n_features_in_ == 1
+
+
+def test_a_single_constraint_without_a_list_is_a_clear_error(lasa):
+    model = MCElmap(weighting="cartesian", n_nodes=20).fit(lasa("Sine"))
+    with pytest.raises(ConstraintError, match=r"list of constraints, got one Constraint"):
+        model.reproduce(Constraint(0, [0.0, 0.0]))
+    with pytest.raises(ConstraintError, match="list of constraints or None, got int"):
+        model.reproduce(3)
+
+
+def test_metric_errors_are_library_errors():
+    from mcelmap.metrics import MetricInputError, frechet
+
+    assert issubclass(MetricInputError, MCElmapError)
+    with pytest.raises(MCElmapError):
+        frechet(np.zeros((0, 2)), np.zeros((3, 2)))
