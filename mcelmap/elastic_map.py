@@ -50,8 +50,9 @@ logger = logging.getLogger(__name__)
 #: "beta-only" keeps alpha = 1/3 and scales by beta; "authors" is what the authors' published
 #: code computes (:mod:`mcelmap.authors`); the others are fixed w.
 WEIGHTINGS = ("validated", "auto", "beta-only", "authors", "uniform", "cartesian")
-#: Default (alpha_divisions, alpha_tol), for eq. (alphas) [False] and for "validated" [True].
-_ALPHA_SEARCH = {False: (10, 1e-3), True: (5, 1e-2)}
+#: Default (alpha_divisions, alpha_tol) of eq. (alphas)'s search and of the validated one.
+_PAPER_ALPHA_SEARCH = (10, 1e-3)
+_VALIDATED_ALPHA_SEARCH = (5, 1e-2)
 _FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
 INITS = ("mean", "first")
 SMOOTHING_UPDATES = ("initial", "every-iteration")
@@ -86,6 +87,7 @@ class _ClusteredProblem:
         self, ops: NodeOperators, stats: ClusterStatistics, used: Sequence[int] = ALL
     ) -> None:
         self.ops = ops
+        self.stats = stats
         self.used = list(used)
         counts = stats.counts
         self.grams = ops.gram_bands(counts**2, used)  # (k, 3, M)
@@ -324,8 +326,7 @@ class MCElmap:
         self.validation_score_ = result.validation_score
         self.energies_ = last.energies
         # The model a reproduction solves: the fitted map's clustering and hyperparameters.
-        used = ALL if (fixed := self._fixed_weights()) is None else np.flatnonzero(fixed)
-        self._problem = _ClusteredProblem(self._ops, result.statistics, used)
+        self._problem = result.problem
         return self
 
     def reproduce(self, constraints: Iterable[AnyConstraint] | None = None) -> np.ndarray:
@@ -385,12 +386,12 @@ class MCElmap:
         """
         pilot = MCElmap(
             n_nodes=self.n_nodes, weighting="cartesian", stretch_gain=self.stretch_gain,
-            bend_gain=self.bend_gain, init=initial, coordinate_scale=self.coordinate_scale,
+            bend_gain=self.bend_gain, coordinate_scale=self.coordinate_scale,
             max_iter=self.max_iter,
         )  # fmt: skip
         pilot._data, pilot._ops = self._data, self._ops
         settled = pilot._expectation_maximization(initial, cons)
-        stats = settled.statistics
+        stats = settled.problem.stats
         betas = scaling_factors(demonstration_residuals(self._ops, stats, settled.nodes))
         chosen = self._tune_validated(betas, stats)
         problem = _ClusteredProblem(self._ops, stats)
@@ -413,7 +414,7 @@ class MCElmap:
             history=[*settled.history, record],
             converged=settled.converged,
             betas=betas,
-            statistics=stats,
+            problem=problem,
             gains=chosen.gains,
             validation_score=chosen.validation_score,
         )
@@ -468,20 +469,22 @@ class MCElmap:
                 self.max_iter,
                 history[-1].n_reassigned,
             )
-            stats = cluster_statistics(data, new_labels, m)
+            # The last M-step's clustering is not the fitted map's: reproduce() needs the latter.
+            problem = _ClusteredProblem(ops, cluster_statistics(data, new_labels, m), used)
         return _EMResult(
             nodes=nodes,
             history=history,
             converged=converged,
             betas=betas,
-            statistics=stats,
+            problem=problem,
             gains=hyper.gains,
             validation_score=hyper.validation_score,
         )
 
     def _alpha_search(self) -> tuple[int, float]:
         """The alpha grid's divisions and the final step, defaults per weighting."""
-        divisions, tol = _ALPHA_SEARCH[self.weighting == "validated"]
+        validated = self.weighting == "validated"
+        divisions, tol = _VALIDATED_ALPHA_SEARCH if validated else _PAPER_ALPHA_SEARCH
         return (
             divisions if self.alpha_divisions is None else self.alpha_divisions,
             tol if self.alpha_tol is None else self.alpha_tol,
@@ -610,6 +613,6 @@ class _EMResult:
     history: list[IterationRecord]
     converged: bool
     betas: np.ndarray
-    statistics: ClusterStatistics
+    problem: _ClusteredProblem  # of the clustering of ``nodes``
     gains: tuple[float, float]
     validation_score: float | None

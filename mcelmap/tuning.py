@@ -85,7 +85,8 @@ def simplex_grid(divisions: int) -> np.ndarray:
     return np.stack([i, j, divisions - i - j], axis=1) / divisions
 
 
-_DIRECTIONS = np.array(
+#: The six moves e_a - e_b that keep a point on the simplex (the pattern searches' steps).
+LATTICE_DIRECTIONS = np.array(
     [[1, -1, 0], [-1, 1, 0], [1, 0, -1], [-1, 0, 1], [0, 1, -1], [0, -1, 1]], dtype=np.float64
 )
 
@@ -121,7 +122,7 @@ def minimize_on_simplex(
         value = f(point)
     step = 0.5 / divisions
     while step >= tol:
-        moves = point + step * _DIRECTIONS
+        moves = point + step * LATTICE_DIRECTIONS
         valid = (moves >= -1e-12).all(axis=1)
         moved = False
         best_value, best_move = value, None

@@ -59,14 +59,10 @@ import numpy as np
 from mcelmap import _banded
 from mcelmap.clustering import ClusterStatistics
 from mcelmap.problem import NodeOperators
-from mcelmap.tuning import simplex_grid
+from mcelmap.tuning import LATTICE_DIRECTIONS, simplex_grid
 
 #: Default candidate smoothing gains (lambda_0 = mu_0 = g): 0.01 .. 10, 2 per decade.
 DEFAULT_GAINS = tuple(float(g) for g in np.round(np.logspace(-2, 1, 7), 6))
-
-_DIRECTIONS = np.array(
-    [[1, -1, 0], [-1, 1, 0], [1, 0, -1], [-1, 0, 1], [0, 1, -1], [0, -1, 1]], dtype=np.float64
-)
 
 
 class SingleDemonstrationWarning(UserWarning):
@@ -211,16 +207,14 @@ def validated_search(
     gains: np.ndarray,
     alpha_divisions: int,
     alpha_tol: float,
-    start: tuple[np.ndarray, float] | None = None,
 ) -> ValidationResult:
     """Minimise C over alpha on the simplex (w = alpha / beta) and the gain.
 
-    Without ``start``: every alpha of the simplex grid in steps of 1 / ``alpha_divisions``
-    with every gain of ``gains``, in one batch. Then (or from ``start``, a previous
-    iteration's choice, with small steps) a pattern search: the six lattice moves e_a - e_b
-    of alpha and a step of log(gain) up and down, all neighbours in one batch, halving both
-    steps when none improves, until the alpha step is below ``alpha_tol``. Gains stay within
-    the range of ``gains``.
+    First every alpha of the simplex grid in steps of 1 / ``alpha_divisions`` with every gain
+    of ``gains``, in one batch; then a pattern search from the best: the six lattice moves
+    e_a - e_b of alpha and a step of log(gain) up and down, all neighbours in one batch,
+    halving both steps when none improves, until the alpha step is below ``alpha_tol``. Gains
+    stay within the range of ``gains``.
     """
     gains = np.asarray(gains, dtype=np.float64)
     low, high = float(gains.min()), float(gains.max())
@@ -238,22 +232,15 @@ def validated_search(
         raw = alphas / betas
         return problems.score(raw / raw.sum(axis=1, keepdims=True), gain_values)
 
+    grid = on_simplex(simplex_grid(alpha_divisions))
+    alphas = np.repeat(grid, gains.size, axis=0)
+    gain_values = np.tile(gains, len(grid))
+    values = evaluate(alphas, gain_values)
+    best = int(np.argmin(values))
+    point, gain, value = alphas[best], float(gain_values[best]), float(values[best])
     step = 0.5 / alpha_divisions
-    if start is None:
-        grid = on_simplex(simplex_grid(alpha_divisions))
-        alphas = np.repeat(grid, gains.size, axis=0)
-        gain_values = np.tile(gains, len(grid))
-        values = evaluate(alphas, gain_values)
-        best = int(np.argmin(values))
-        point, gain, value = alphas[best], float(gain_values[best]), float(values[best])
-    else:
-        point, gain = np.asarray(start[0], dtype=np.float64), float(start[1])
-        value = float(evaluate(point[None], np.array([gain]))[0])
-        # A refinement: start where the last search ended, a few halvings above its end.
-        shrink = 4.0 * alpha_tol / step
-        step, log_step = step * shrink, log_step * shrink
     while step >= alpha_tol:
-        moves = np.vstack([point[None], point + step * _DIRECTIONS])
+        moves = np.vstack([point[None], point + step * LATTICE_DIRECTIONS])
         moves = on_simplex(moves[(moves >= -1e-12).all(axis=1)])
         factors = np.exp(np.array([-log_step, 0.0, log_step]))
         alphas = np.repeat(moves, factors.size, axis=0)
