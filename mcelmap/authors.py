@@ -80,7 +80,7 @@ from mcelmap.clustering import ClusterStatistics, NodeAssignment, cluster_statis
 from mcelmap.constraints import AnyConstraint, ConstraintSet, compile_constraints
 from mcelmap.demonstrations import stack_demonstrations, validate_demonstrations
 from mcelmap.errors import ConfigurationError, NotFittedError
-from mcelmap.problem import NodeOperators, make_solver, node_operators
+from mcelmap.problem import ClusteredProblem, NodeOperators, make_solver, node_operators
 from mcelmap.tuning import scaling_factors
 
 #: The commit of github.com/brenhertel/MC-Elmap that this module follows.
@@ -177,30 +177,6 @@ def authors_smoothing(
     stretch = stretch_gain * approximation / edge if edge > 0 else 1.0
     bend = bend_gain * approximation / rib if rib > 0 else 1.0
     return stretch, bend
-
-
-class _AuthorsProblem:
-    """H and b of their M-step for one clustering (all three coordinates):
-
-    H = sum_k w_k A_k' W^2 A_k + lambda T'T + mu L'L,   b = sum_k w_k A_k' W (K g_k),
-
-    with A = (I, T, L) the node operators; T'T and L'L are the bands of their E and R."""
-
-    def __init__(self, ops: NodeOperators, stats: ClusterStatistics) -> None:
-        counts = stats.counts
-        self.grams = ops.gram_bands(counts**2)  # (3, 3, M)
-        self.smooth = ops.gram_bands(np.ones(ops.n_nodes), (1, 2))  # (2, 3, M)
-        self.rhs = ops.apply_transpose(counts[:, None] * stats.sums)  # (3, M, d)
-
-    def band(self, weights: np.ndarray, stretch: float, bend: float) -> np.ndarray:
-        return (
-            np.tensordot(weights, self.grams, axes=1)
-            + stretch * self.smooth[0]
-            + bend * self.smooth[1]
-        )
-
-    def rhs_for(self, weights: np.ndarray) -> np.ndarray:
-        return np.tensordot(weights, self.rhs, axes=1)
 
 
 # ---------------------------------------------------------------------------------- estimator
@@ -361,23 +337,34 @@ class AuthorsMCElmap:
         With ``final_setup``, also the ``setup_problem`` that their loop runs after the last
         solve, whose hyperparameters are the ones their object holds at the end."""
         ops = node_operators(self.n_nodes)
+        # Their E and R are the nodes' tangent and Laplacian operators: T'T and L'L.
+        smoothing = tuple(ops.gram_bands(np.ones(self.n_nodes), (1, 2)))
         solver = make_solver(cons)
         assignment = NodeAssignment(self._data.points)
         nodes = self._initial
         history: list[AuthorsIterationRecord] = []
         for iteration in range(1, self.n_iter + 1):
-            record, problem = self._setup(iteration, nodes, assignment, ops)
+            record, problem = self._setup(iteration, nodes, assignment, ops, smoothing)
             nodes = solver.solve(
                 problem.band(record.weights, record.stretch, record.bend),
                 problem.rhs_for(record.weights),
             )
             history.append(record)
-        final = self._setup(self.n_iter + 1, nodes, assignment, ops)[0] if final_setup else None
+        final = (
+            self._setup(self.n_iter + 1, nodes, assignment, ops, smoothing)[0]
+            if final_setup
+            else None
+        )
         return _AuthorsResult(nodes=nodes, history=history, final=final)
 
     def _setup(
-        self, iteration: int, nodes: np.ndarray, assignment: NodeAssignment, ops: NodeOperators
-    ) -> tuple[AuthorsIterationRecord, _AuthorsProblem]:
+        self,
+        iteration: int,
+        nodes: np.ndarray,
+        assignment: NodeAssignment,
+        ops: NodeOperators,
+        smoothing: tuple[np.ndarray, np.ndarray],
+    ) -> tuple[AuthorsIterationRecord, ClusteredProblem]:
         """``setup_problem`` at ``nodes`` (M, d): clustering, betas, weights, lambda, mu."""
         stats = cluster_statistics(self._data, assignment.assign(nodes), self.n_nodes)
         coords = ops.apply(nodes)  # (3, M, d)
@@ -390,4 +377,4 @@ class AuthorsMCElmap:
         weights = raw / raw.sum()
         stretch, bend = authors_smoothing(weights, coords, stats, self.stretch_gain, self.bend_gain)
         record = AuthorsIterationRecord(iteration, weights, raw, betas, stretch, bend)
-        return record, _AuthorsProblem(ops, stats)
+        return record, ClusteredProblem(ops, stats, smoothing=smoothing)

@@ -29,9 +29,9 @@ from mcelmap.energies import (
 from mcelmap.errors import ConfigurationError, NotFittedError, SingularSystemError
 from mcelmap.problem import (
     ALL,
+    ClusteredProblem,
     ConicSolver,
     EqualitySolver,
-    NodeOperators,
     make_solver,
     node_operators,
 )
@@ -75,33 +75,6 @@ class IterationRecord:
     bend: float
     alphas: np.ndarray | None
     alpha_evaluations: int
-
-
-class _ClusteredProblem:
-    """H and b of eq. (opt) per coordinate for one clustering, so any weights combine cheaply.
-
-    Only the coordinates in ``used`` are assembled: a coordinate of weight 0 adds nothing.
-    """
-
-    def __init__(
-        self, ops: NodeOperators, stats: ClusterStatistics, used: Sequence[int] = ALL
-    ) -> None:
-        self.ops = ops
-        self.stats = stats
-        self.used = list(used)
-        counts = stats.counts
-        self.grams = ops.gram_bands(counts**2, used)  # (k, 3, M)
-        self.rhs = ops.apply_transpose(counts[:, None] * stats.sums[self.used], used)  # (k, M, d)
-
-    def band(self, weights: np.ndarray, stretch: float, bend: float) -> np.ndarray:
-        return (
-            np.tensordot(weights[self.used], self.grams, axes=1)
-            + stretch * self.ops.stretch_band
-            + bend * self.ops.bend_band
-        )
-
-    def rhs_for(self, weights: np.ndarray) -> np.ndarray:
-        return np.tensordot(weights[self.used], self.rhs, axes=1)
 
 
 class MCElmap:
@@ -394,7 +367,7 @@ class MCElmap:
         stats = settled.problem.stats
         betas = scaling_factors(demonstration_residuals(self._ops, stats, settled.nodes))
         chosen = self._tune_validated(betas, stats)
-        problem = _ClusteredProblem(self._ops, stats)
+        problem = ClusteredProblem(self._ops, stats)
         nodes = make_solver(cons).solve(
             problem.band(chosen.weights, chosen.stretch, chosen.bend),
             problem.rhs_for(chosen.weights),
@@ -433,7 +406,7 @@ class MCElmap:
         converged = False
         for iteration in range(1, self.max_iter + 1):
             stats = cluster_statistics(data, labels, m)
-            problem = _ClusteredProblem(ops, stats, used)
+            problem = ClusteredProblem(ops, stats, used)
             start = nodes
             # Fixed weights need betas only for the record: computed once, after the loop.
             if fixed is None:
@@ -470,7 +443,7 @@ class MCElmap:
                 history[-1].n_reassigned,
             )
             # The last M-step's clustering is not the fitted map's: reproduce() needs the latter.
-            problem = _ClusteredProblem(ops, cluster_statistics(data, new_labels, m), used)
+            problem = ClusteredProblem(ops, cluster_statistics(data, new_labels, m), used)
         return _EMResult(
             nodes=nodes,
             history=history,
@@ -499,7 +472,7 @@ class MCElmap:
     def _tune(
         self,
         betas: np.ndarray,
-        problem: _ClusteredProblem,
+        problem: ClusteredProblem,
         stats: ClusterStatistics,
         nodes: np.ndarray,
         solver: EqualitySolver | ConicSolver,
@@ -613,6 +586,6 @@ class _EMResult:
     history: list[IterationRecord]
     converged: bool
     betas: np.ndarray
-    problem: _ClusteredProblem  # of the clustering of ``nodes``
+    problem: ClusteredProblem  # of the clustering of ``nodes``
     gains: tuple[float, float]
     validation_score: float | None

@@ -27,6 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
+from mcelmap.clustering import ClusterStatistics
 from mcelmap.constraints import ConstraintSet
 from mcelmap.errors import InfeasibleConstraintsError, MCElmapError, SingularSystemError
 from mcelmap.operators import edge_matrix, laplacian_matrix, rib_matrix, tangent_matrix
@@ -139,6 +140,46 @@ class NodeOperators:
 def node_operators(n_nodes: int) -> NodeOperators:
     """The :class:`NodeOperators` of an ``n_nodes``-node map, built once per size."""
     return NodeOperators(n_nodes)
+
+
+class ClusteredProblem:
+    """H and b of the M-step per coordinate for one clustering, so any weights combine cheaply.
+
+    Only the coordinates in ``used`` are assembled: a coordinate of weight 0 adds nothing.
+    The smoothing terms are lambda E'E + mu R'R (the paper's), unless ``smoothing`` gives
+    other (3, M) bands for lambda and mu (the authors' code uses T'T and L'L).
+
+    Attributes
+    ----------
+    stats : the clustering's statistics.
+    grams : (k, 3, M) bands of A_c' W^2 A_c; rhs : (k, M, d) A_c' W (K g_c), c in ``used``.
+    """
+
+    def __init__(
+        self,
+        ops: NodeOperators,
+        stats: ClusterStatistics,
+        used: Sequence[int] = ALL,
+        smoothing: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        self.stats = stats
+        self.used = list(used)
+        self.stretch_band, self.bend_band = smoothing or (ops.stretch_band, ops.bend_band)
+        counts = stats.counts
+        self.grams = ops.gram_bands(counts**2, used)
+        self.rhs = ops.apply_transpose(counts[:, None] * stats.sums[self.used], used)
+
+    def band(self, weights: np.ndarray, stretch: float, bend: float) -> np.ndarray:
+        """(3, M) band of H for (3,) weights, lambda and mu."""
+        return (
+            np.tensordot(weights[self.used], self.grams, axes=1)
+            + stretch * self.stretch_band
+            + bend * self.bend_band
+        )
+
+    def rhs_for(self, weights: np.ndarray) -> np.ndarray:
+        """(M, d) b for (3,) weights."""
+        return np.tensordot(weights[self.used], self.rhs, axes=1)
 
 
 def _banded_cholesky_solve(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -8,9 +8,8 @@ from mcelmap import Constraint, reference
 from mcelmap.clustering import cluster_statistics, nearest_nodes
 from mcelmap.constraints import compile_constraints
 from mcelmap.demonstrations import resample, stack_demonstrations
-from mcelmap.elastic_map import _ClusteredProblem
 from mcelmap.energies import energies
-from mcelmap.problem import EqualitySolver, NodeOperators
+from mcelmap.problem import ClusteredProblem, EqualitySolver, NodeOperators
 from tests.conftest import random_demos
 
 
@@ -19,7 +18,7 @@ def fast_mstep(demos, nodes, weights, stretch, bend, constraints):
     data = stack_demonstrations(demos, m)
     ops = NodeOperators(m)
     stats = cluster_statistics(data, nearest_nodes(data.points, nodes), m)
-    problem = _ClusteredProblem(ops, stats)
+    problem = ClusteredProblem(ops, stats)
     solver = EqualitySolver(compile_constraints(constraints, m, d))
     y = solver.solve(
         problem.band(np.asarray(weights), stretch, bend), problem.rhs_for(np.asarray(weights))
