@@ -19,6 +19,8 @@ import numpy as np  # noqa: E402
 from experiments.episodes import EpisodeOutcome, result_columns  # noqa: E402
 from experiments.files import write_csv_atomically  # noqa: E402
 from experiments.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
+from experiments.rail import ALL_STARTS, POOLED_START_SKILLS  # noqa: E402
+from experiments.rail import GROUPINGS as JOB_GROUPINGS  # noqa: E402
 
 SKILL_SIGNALS = {
     "press": ("button_travel", "button travel (mm)", 1e3),
@@ -30,7 +32,7 @@ SKILL_SIGNALS = {
 
 #: Training groupings (``--group`` of :mod:`experiments.rail`) in report order, with the words
 #: the tables and panel titles use; ``""`` is a run without groupings (older results, letters).
-GROUPINGS = ("start", "placement", "")
+GROUPINGS = (*JOB_GROUPINGS, "")
 GROUP_TITLES = {
     "start": "per start pose",
     "placement": "per placement",
@@ -66,7 +68,7 @@ def _panel_title(group: str, method: str, config: int, fits: dict | None = None)
     """``method`` over ``configuration c, <grouping>`` (two lines: specs can be long)."""
     where = f"configuration {config}"
     starts = sorted({s for (g, c, s, m) in fits or {} if (g, c, m) == (group, config, method)})
-    if group == "start" and starts == ["all"]:
+    if group == "start" and starts == [ALL_STARTS]:
         where += ", one model over all starts"
     elif group == "start" and starts:
         where += f", per start pose ({'start' if len(starts) == 1 else 'starts'} "
@@ -79,7 +81,7 @@ def _panel_title(group: str, method: str, config: int, fits: dict | None = None)
 def _pooled_starts(fits: dict, group: str) -> bool:
     """Whether every model of ``group`` was fitted over all start poses (WRITING)."""
     starts = {s for (g, _, s, _) in fits if g == group}
-    return bool(starts) and starts == {"all"}
+    return bool(starts) and starts == {ALL_STARTS}
 
 
 def _mean(values) -> float:
@@ -100,7 +102,7 @@ def summary_rows(outcomes: list[EpisodeOutcome], with_group: bool = True) -> lis
         entry |= {
             "method": method,
             "config": config,
-            "models": len({x.get("start_group", "all") for x in r}),
+            "models": len({x.get("start_group", ALL_STARTS) for x in r}),
             "episodes": len(r),
             "success": _success(r),
             "failed": sum(bool(x["reason"]) for x in r),
@@ -337,8 +339,6 @@ def method_rows(fits: dict) -> list[dict]:
 
 
 def _grouping_text(options, fits: dict) -> str:
-    from experiments.rail import POOLED_START_SKILLS
-
     groupings = getattr(options, "groupings", ("start",))
     lines = []
     for grouping in groupings:

@@ -153,9 +153,8 @@ def make_method(
     (the message lists the valid names) or a key in ``params`` the class does not take (the
     message lists the ones it does).
     """
-    _check_name(name)
+    allowed = method_parameters(name)
     cls, preset = _method_class(name)
-    allowed = tuple(p for p in inspect.signature(cls).parameters if p != "self")
     params = dict(params or {})
     unknown = sorted(key for key in params if key not in allowed)
     if unknown:
