@@ -68,8 +68,9 @@ def fast_fit(demos, weighting, n_nodes=N_NODES):
     return model(weighting, n_nodes).fit(demos, paper_constraints(demos))
 
 
-def fit_then_reproduce(demos, weighting) -> dict[str, float]:
-    """Seconds of fit(demos), of reproduce(pins) and of both (minimum of ``repeats`` each)."""
+def user_calls(demos, weighting) -> dict[str, Callable[[], object]]:
+    """What a user calls, to time: ``fit(demos)``, ``reproduce(pins)`` of a fitted model, and
+    both in a row."""
     cons = paper_constraints(demos)
     fitted = model(weighting).fit(demos)
     return {
@@ -95,26 +96,27 @@ def bench_shapes(shapes, repeats: int, dense: bool) -> dict:
     lasa = {name: load_shape(name) for name in shapes}
     for weighting in WEIGHTINGS:
         parts: dict[str, list[float]] = {"fit": [], "reproduce": [], "fit_reproduce": []}
-        slow, deviation = [], []
+        pinned, slow, deviation = [], [], []
         for name in tqdm(shapes, desc=f"fit {weighting}", leave=False):
             demos = lasa[name]
-            for part, work in fit_then_reproduce(demos, weighting).items():
+            for part, work in user_calls(demos, weighting).items():
                 parts[part].append(best_seconds(work, repeats))
             if dense and weighting in DENSE_WEIGHTINGS:
+                start = time.perf_counter()
+                pinned_nodes = fast_fit(demos, weighting).nodes_
+                pinned.append(time.perf_counter() - start)
                 start = time.perf_counter()
                 dense_nodes = dense_fit(demos, weighting)
                 slow.append(time.perf_counter() - start)
                 extent = float(np.ptp(np.vstack(demos), axis=0).max())
-                gap = np.abs(fast_fit(demos, weighting).nodes_ - dense_nodes).max()
-                deviation.append(float(gap / extent))
+                deviation.append(float(np.abs(pinned_nodes - dense_nodes).max() / extent))
         entry = {f"{part}_seconds": summary(values) for part, values in parts.items()}
         entry["per_shape_fit_reproduce"] = dict(zip(shapes, parts["fit_reproduce"], strict=True))
         if slow:
-            fast = [best_seconds(lambda d=lasa[s], w=weighting: fast_fit(d, w), 1) for s in shapes]
-            entry["pinned_fit_seconds"] = summary(fast)
+            entry["pinned_fit_seconds"] = summary(pinned)
             entry["dense_seconds"] = summary(slow)
             entry["per_shape_dense"] = dict(zip(shapes, slow, strict=True))
-            entry["dense_over_fast"] = entry["dense_seconds"]["median"] / np.median(fast)
+            entry["dense_over_fast"] = entry["dense_seconds"]["median"] / np.median(pinned)
             entry["max_relative_map_difference"] = max(deviation)
         results[weighting] = entry
     return results
