@@ -88,6 +88,8 @@ class EpisodeConfig:
         follow_tolerance: reference tip error that ends the episode ("ik: cannot
             follow"), m.
         joint_limit_margin: distance to a joint range limit counted as a hit, rad.
+        max_tracking_error: the largest tool-tip tracking error of a valid episode, m (see
+            :func:`validity`).
         record: keep the per-step :class:`TimeSeries` and the scene geometry in the
             result (off for benchmarks).
         tracker: tracker parameters (its ``dt`` is overridden by ``dt``).
@@ -102,6 +104,7 @@ class EpisodeConfig:
     ik_tolerance: float = 0.001
     follow_tolerance: float = 0.02
     joint_limit_margin: float = np.radians(1.0)
+    max_tracking_error: float = 0.03
     record: bool = True
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
 
@@ -173,8 +176,11 @@ class EpisodeResult:
 
     Attributes:
         skill: "press" | "push" | "reach" | "write"; mode: "dynamic" | "kinematic".
-        success: completed, the task's success flag, and no unwanted contact.
+        success: completed, valid, the task's success flag, and no unwanted contact.
         reason: why the episode stopped early ('' if it completed).
+        valid: the arm did what was asked of it (see :func:`validity`); False also for an
+            episode that never started (``reason`` says why). invalid_reason: why an episode
+            that ran is not valid ('' otherwise).
         completed: the trajectory ran to its end.
         task: the task summary (:class:`envs.tasks.PressSummary`, ``PushSummary``,
             ``ReachSummary`` or ``WriteSummary``), None if the episode never started.
@@ -202,6 +208,8 @@ class EpisodeResult:
     success: bool = False
     reason: str = ""
     completed: bool = False
+    valid: bool = False
+    invalid_reason: str = ""
     task: object = None
     events: list[Event] = field(default_factory=list)
     tracking_rms: float = np.nan
@@ -218,6 +226,32 @@ class EpisodeResult:
     timing: StepTiming = field(default_factory=StepTiming)
     series: TimeSeries | None = None
     geometry: list[GeomDescription] = field(default_factory=list)
+
+
+def validity(result: EpisodeResult, cfg: EpisodeConfig) -> str:
+    """Why an episode that ran does not count as the method's work ('' if it does).
+
+    A valid episode's arm followed the planned path: every IK solve's reference tip came
+    within ``cfg.ik_tolerance`` (1 mm) of its target (an IK failure means the path left the
+    arm's reach: the task was done, if at all, by another path than the method's), no joint
+    came within ``cfg.joint_limit_margin`` of its range limit, MuJoCo raised no warning, and
+    the tool tip stayed within ``cfg.max_tracking_error`` (30 mm) of the target. That bound is
+    above the deflection contact causes on a path the arm can follow (up to 25 mm while
+    pushing the block, 11 mm pressing, in 3398 successful episodes of every method before the
+    bound existed) and below what an arm that lost the path shows.
+    """
+    problems = []
+    if result.ik_failures:
+        problems.append(f"{result.ik_failures} IK failures (reference tip more than "
+                        f"{cfg.ik_tolerance * 1e3:g} mm from the target)")  # fmt: skip
+    if result.joint_limit_hits:
+        problems.append(f"{result.joint_limit_hits} joint-limit hits")
+    if result.physics_warnings:
+        problems.append(f"{result.physics_warnings} MuJoCo warnings")
+    if result.tracking_max > cfg.max_tracking_error:
+        problems.append(f"tracking error {result.tracking_max * 1e3:.1f} mm > "
+                        f"{cfg.max_tracking_error * 1e3:g} mm")  # fmt: skip
+    return "; ".join(problems)
 
 
 def _check_demo_times(demo_times) -> None:
@@ -461,7 +495,14 @@ def _run(
     result.physics_warnings = int(warning.number.sum())
     result.task = monitor.summary(motion_end=traj.motion_end)
     result.events = sorted(log.events, key=lambda e: e.time)
-    result.success = bool(result.completed and result.task.success and not contacts.unwanted_count)
+    result.invalid_reason = validity(result, cfg)
+    result.valid = not result.invalid_reason
+    result.success = bool(
+        result.completed
+        and result.valid
+        and result.task.success
+        and not contacts.unwanted_count
+    )
     per_step = max(steps, 1)
     result.timing = StepTiming(t_ik / per_step, t_physics / per_step, t_monitors / per_step)
     if series is not None:

@@ -16,12 +16,15 @@ from __future__ import annotations
 
 import ast
 import json
+import logging
 import re
 import sys
 from dataclasses import dataclass
 
 from mcelmap.baselines import ALL_METHODS, check_method_params
 from mcelmap.errors import ConfigurationError
+
+log = logging.getLogger(__name__)
 
 
 def parse_names(text: str, valid: tuple[str, ...], flag: str) -> tuple[str, ...]:
@@ -163,8 +166,9 @@ def parse_method_specs(
         except ConfigurationError as exc:
             raise fail(f"{flag} {exc}") from None
         specs.append(MethodSpec(name, tuple(sorted(params.items()))))
-    seen = [s.spec for s in specs]
-    twice = sorted({s for s in seen if seen.count(s) > 1})
-    if twice:
-        raise fail(f"{flag}: {', '.join(twice)} given twice")
-    return tuple(specs)
+    unique = tuple({s.spec: s for s in specs}.values())  # in order of first mention
+    if len(unique) < len(specs):
+        seen = [s.spec for s in specs]
+        twice = sorted({s for s in seen if seen.count(s) > 1})
+        log.warning("%s: %s given more than once; each runs once", flag, ", ".join(twice))
+    return unique

@@ -9,10 +9,14 @@ in N, times in s, angles in rad) and, when asked, converts the episode's time se
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import logging
+import os
 import re
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -28,9 +32,16 @@ GEOM_KINDS = {"box", "capsule", "cylinder", "sphere", "ellipsoid", "plane"}
 _ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
 JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
 
+#: The columns that identify an episode: a rerun skips an episode whose key is in results.csv
+#: (unless that row is a crash) and replaces its row when it runs it again.
+KEY_COLUMNS = (
+    "skill", "group", "config", "start_group", "start_pose", "method", "train_users",
+    "test_user", "demo", "seed", "mode", "orientation", "smoke", "code_version",
+)  # fmt: skip
 BASE_COLUMNS = (
     "skill", "config", "group", "start_group", "method", "params", "train_users", "test_user",
-    "demo", "start_pose", "mode", "seed", "success", "reason", "completed", "tracking_rms",
+    "demo", "start_pose", "mode", "orientation", "smoke", "seed", "code_version", "success",
+    "valid", "invalid_reason", "crashed", "reason", "completed", "tracking_rms",
     "tracking_max",
     "unwanted_contacts", "ik_failures", "ik_fallbacks", "joint_limit_hits", "physics_warnings",
     "start_converged", "fit_seconds", "episode_seconds", "sim_time",
@@ -85,6 +96,28 @@ class EpisodeSpec:
     group: str = ""
     start_group: str = "all"
     params: str = "{}"
+    orientation: str = "down"
+    code_version: str = ""
+
+    def identity(self) -> dict:
+        """The row's identity cells (:data:`KEY_COLUMNS`, plus ``params``)."""
+        return {
+            "skill": self.skill,
+            "config": self.config,
+            "group": self.group,
+            "start_group": self.start_group,
+            "method": self.method,
+            "params": self.params,
+            "train_users": " ".join(map(str, self.train_users)),
+            "test_user": self.test_user,
+            "demo": self.demo,
+            "start_pose": self.start_pose,
+            "mode": self.mode,
+            "orientation": self.orientation,
+            "smoke": self.short,
+            "seed": self.seed,
+            "code_version": self.code_version,
+        }
 
     @property
     def entity_path(self) -> str:
@@ -108,6 +141,44 @@ class EpisodeOutcome:
     series: dict
     path: np.ndarray
     demonstration: np.ndarray
+
+
+#: Where a run keeps each finished episode's plot data (:func:`save_plot_data`), under its
+#: output directory; ignored by git (the figures are committed, the data is not).
+PLOT_DATA_DIR = ".episodes"
+
+
+def plot_data_path(out: Path, key: tuple[str, ...]) -> Path:
+    """The plot-data file of the episode with results key ``key`` under ``out``."""
+    digest = hashlib.sha1("\x1f".join(key).encode()).hexdigest()[:20]
+    return out / PLOT_DATA_DIR / f"{digest}.npz"
+
+
+def save_plot_data(outcome: EpisodeOutcome, path: Path) -> None:
+    """Keep what the report draws of one episode (reproduction, demonstration, time series;
+    float32), written through a temporary file and a rename."""
+    arrays = {"path": outcome.path, "demonstration": outcome.demonstration}
+    arrays |= {f"series_{name}": np.asarray(v) for name, v in outcome.series.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as stream:
+            np.savez_compressed(stream, **{k: np.asarray(v, np.float32) for k, v in arrays.items()})
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def load_outcome(row: dict, path: Path) -> EpisodeOutcome:
+    """An episode for the report: its results row and, if kept, its plot data (else empty
+    arrays: the figures leave the episode out)."""
+    empty = np.zeros((0, 3))
+    if not path.exists():
+        return EpisodeOutcome(row, None, {}, empty, empty)
+    with np.load(path) as data:
+        series = {k.removeprefix("series_"): data[k] for k in data.files if k.startswith("series_")}
+        return EpisodeOutcome(row, None, series, data["path"], data["demonstration"])
 
 
 def summary_columns(skill: str) -> tuple[str, ...]:
@@ -167,19 +238,11 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
     )
     seconds = time.perf_counter() - started
     row = {
-        "skill": spec.skill,
-        "config": spec.config,
-        "group": spec.group,
-        "start_group": spec.start_group,
-        "method": spec.method,
-        "params": spec.params,
-        "train_users": " ".join(map(str, spec.train_users)),
-        "test_user": spec.test_user,
-        "demo": spec.demo,
-        "start_pose": spec.start_pose,
-        "mode": spec.mode,
-        "seed": spec.seed,
+        **spec.identity(),
         "success": result.success,
+        "valid": result.valid,
+        "invalid_reason": result.invalid_reason,
+        "crashed": False,
         "reason": result.reason,
         "completed": result.completed,
         "tracking_rms": result.tracking_rms,
@@ -201,6 +264,13 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
     series = _report_series(spec.skill, result, keep)
     recording = _recording(spec, result, keep) if spec.record else None
     return EpisodeOutcome(row, recording, series, spec.path, spec.demonstration)
+
+
+def crash_row(spec: EpisodeSpec, reason: str) -> dict:
+    """The row of an episode whose worker crashed (``reason``: an exception or a signal)."""
+    return {**spec.identity(), "success": False, "valid": False, "crashed": True,
+            "reason": f"crashed: {reason}", "completed": False,
+            "fit_seconds": spec.fit_seconds}  # fmt: skip
 
 
 def _subsample(times: np.ndarray) -> np.ndarray:

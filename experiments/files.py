@@ -1,5 +1,7 @@
 """Result files written whole or not at all: a temporary file in the same directory, then a
-rename, so an interrupted run never leaves a half-written file under the final name."""
+rename, so an interrupted run never leaves a half-written file under the final name. The
+files get the permissions ``open`` would give a new file (0666 less the umask), not the 0600
+of a temporary file."""
 
 from __future__ import annotations
 
@@ -11,11 +13,18 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_text_atomically(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file and a rename: never half-written."""
     path.parent.mkdir(parents=True, exist_ok=True)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(handle, 0o666 & ~_umask())
         with os.fdopen(handle, "w", encoding="utf-8", newline="") as stream:
             stream.write(text)
         os.replace(temporary, path)

@@ -38,25 +38,28 @@ shape, demonstration and source), ``mccb-check/ratios.png``, ``mccb-check/run.js
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import logging
 import os
+import shlex
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from experiments.cli import parse_names
+from experiments.code_version import code_version
 from experiments.data import mccb_reference
 from experiments.data.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks
 from experiments.files import write_csv_atomically, write_text_atomically
 from experiments.fit_summary import FIT_COLUMNS, fit_summary
 from experiments.lasa_report import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
+from experiments.outputs import OutputError, check_output_dir, run_folder
+from experiments.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, PathMethod, make_method
 from mcelmap.metrics import angular_similarity, dtw, frechet, jerk, sse, swept_area
@@ -77,7 +80,8 @@ METRICS = (*PAIR_METRICS, "jerk")
 #: ``fit_seconds``: the fit alone; ``reproduce_seconds``: all the row's reproductions (1 or
 #: 7); ``node_x``/``node_y``: the reproduction (per-demo: the one of demonstration 1).
 COLUMNS = (
-    "protocol", "shape", "method", *METRICS, "fit_seconds", "reproduce_seconds", "n_paths",
+    "protocol", "shape", "method", "code_version", *METRICS, "fit_seconds", "reproduce_seconds",
+    "n_paths",
     *FIT_COLUMNS, "n_iter", "converged", "error", *(f"node_{k}" for k in ("x", "y")),
 )  # fmt: skip
 
@@ -177,43 +181,133 @@ def _write_run_info(directory: Path, **info) -> None:
     write_text_atomically(directory / "run.json", json.dumps(info, indent=1) + "\n")
 
 
+#: The columns that identify a row of a protocol's results.csv.
+KEY_COLUMNS = ("protocol", "shape", "method", "code_version")
+
+
+def _shape_task(task: tuple[str, tuple[str, ...], str]) -> list[dict]:
+    shape, methods, protocol = task
+    version = code_version()
+    return [{**row, "code_version": version} for row in run_shape(shape, methods, protocol)]
+
+
+def default_out(args: argparse.Namespace, part: str) -> Path:
+    """``reports/lasa`` for the full run of ``part`` (every shape and method), else a run
+    folder named after the options."""
+    if not (args.quick or args.shapes or getattr(args, "methods", None)):
+        return Path("reports/lasa")
+    described = " ".join(
+        f"{k}={v}"
+        for k, v in (("shapes", args.shapes), ("methods", getattr(args, "methods", None)))
+        if v
+    )
+    return run_folder("lasa", f"{part} {described}{' quick' * args.quick}")
+
+
 def run_experiment(args: argparse.Namespace) -> int:
+    """Run the shapes and methods whose rows are not yet in ``<out>/<protocol>/results.csv``
+    (same code; ``--force`` reruns them), then rebuild the figures and README from every row
+    of the current code there."""
     shapes = QUICK_SHAPES if args.quick else PAPER_SHAPES
     if args.shapes:
         shapes = parse_names(args.shapes, PAPER_SHAPES, "--shapes")
     methods = parse_names(args.methods, ALL_METHODS, "--methods") if args.methods else ALL_METHODS
+    methods = tuple(dict.fromkeys(methods))
     folder = args.out / args.protocol
-    folder.mkdir(parents=True, exist_ok=True)
-    csv_path = folder / "results.csv"
-    started = time.perf_counter()
-    rows: list[dict] = []
-    with open(csv_path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
-        writer.writeheader()
-        with ProcessPoolExecutor(max_workers=args.jobs) as pool:
-            futures = {
-                pool.submit(run_shape, shape, methods, args.protocol): shape for shape in shapes
+    table = ResultsTable(folder / "results.csv", COLUMNS, KEY_COLUMNS)
+    version = code_version()
+    tasks = []
+    for shape in shapes:
+        todo = tuple(
+            m for m in methods if args.force or (args.protocol, shape, m, version) not in table
+        )
+        if todo:
+            tasks.append((shape, todo, args.protocol))
+    skipped = len(shapes) * len(methods) - sum(len(t[1]) for t in tasks)
+    if skipped:
+        log.warning(
+            "%d of %d results are already in %s (same code, %s): skipped (--force reruns them)",
+            skipped,
+            len(shapes) * len(methods),
+            table.path,
+            version,
+        )
+    failures: list[dict] = []
+
+    def finished(_index: int, shape_rows: list[dict]) -> None:
+        for row in shape_rows:
+            table.add(row)
+        failures.extend(r for r in shape_rows if r["error"])
+
+    def crashed(index: int, reason: str) -> None:
+        shape, todo, protocol = tasks[index]
+        for method in todo:
+            row = {
+                "protocol": protocol,
+                "shape": shape,
+                "method": method,
+                "code_version": version,
+                "error": f"crashed: {reason}",
             }
-            for future in tqdm(as_completed(futures), total=len(futures),
-                               desc=f"LASA shapes ({args.protocol})", file=sys.stderr):  # fmt: skip
-                shape_rows = future.result()
-                writer.writerows(shape_rows)
-                handle.flush()
-                rows.extend(shape_rows)
+            failures.append(table.add(row))
+
+    order = {s: i for i, s in enumerate(PAPER_SHAPES)}
+    ranks = {m: i for i, m in enumerate(ALL_METHODS)}
+
+    def row_order(row: dict) -> tuple:
+        return (
+            row["code_version"] != version,
+            order.get(row["shape"], len(order)),
+            ranks.get(row["method"], len(ranks)),
+            row["code_version"],
+        )
+
+    started = time.perf_counter()
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        with table:
+            run_tasks(
+                _shape_task,
+                tasks,
+                args.jobs,
+                finished,
+                crashed,
+                desc=f"LASA shapes ({args.protocol})",
+            )
+    except Interrupted as stop:
+        table.save(row_order)
+        print(
+            f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} shapes kept in "
+            f"{table.path}; the report was not rebuilt. Resume with:\n  "
+            + shlex.join(["python", "-m", "experiments.lasa", *args.argv, "--out", str(args.out)]),
+            file=sys.stderr,
+        )
+        return INTERRUPT_EXIT_STATUS
+    table.save(row_order)
     elapsed = time.perf_counter() - started
-    order = {s: i for i, s in enumerate(shapes)}
-    rows.sort(key=lambda r: (order[r["shape"]], methods.index(r["method"])))
-    write_csv_atomically(csv_path, COLUMNS, rows)
-    plot_protocol(rows, shapes, methods, folder, args.protocol)
-    _write_run_info(folder, protocol=args.protocol, elapsed_seconds=round(elapsed, 1),
-                    jobs=args.jobs, shapes=list(shapes), methods=list(methods),
-                    method_settings={m: method_settings(m) for m in methods})  # fmt: skip
+    rows = sorted((r for r in table.rows if r["code_version"] == version), key=row_order)
+    all_shapes = tuple(s for s in PAPER_SHAPES if any(r["shape"] == s for r in rows))
+    all_methods = tuple(m for m in ALL_METHODS if any(r["method"] == m for r in rows))
+    plot_protocol(rows, all_shapes, all_methods, folder, args.protocol)
+    _write_run_info(
+        folder,
+        protocol=args.protocol,
+        elapsed_seconds=round(elapsed, 1),
+        jobs=args.jobs,
+        shapes=list(all_shapes),
+        methods=list(all_methods),
+        ran=sum(len(t[1]) for t in tasks),
+        code_version=version,
+        other_versions=len(table.rows) - len(rows),
+        method_settings={m: method_settings(m) for m in all_methods},
+    )
     readme = write_index(args.out)
-    failures = [r for r in rows if r["error"]]
     for r in failures:
         print(f"FAILED {r['method']} on {r['shape']}: {r['error']}", file=sys.stderr)
-    print(f"{len(rows)} results ({args.protocol} protocol) in {elapsed:.1f} s with {args.jobs} "
-          f"processes; wrote {folder}/ and {readme}")  # fmt: skip
+    print(
+        f"{sum(len(t[1]) for t in tasks)} results ({args.protocol} protocol) in {elapsed:.1f} s "
+        f"with {args.jobs} processes, {skipped} already done; wrote {folder}/ and {readme}"
+    )
     return 1 if failures else 0
 
 
@@ -290,7 +384,9 @@ def run_mccb_check(argv: list[str]) -> int:
         f"{mccb_reference.DEFAULT_DIR} relative to the current directory)",
     )
     parser.add_argument("--shapes", help="comma-separated LASA shapes (default: the paper's 25)")
-    parser.add_argument("--out", type=Path, default=Path("reports/lasa"))
+    parser.add_argument("--out", type=Path,
+                        help="output directory (default reports/lasa for all shapes, else a run "
+                        "folder under runs/lasa/)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of our MCCB's mixture initialisation")  # fmt: skip
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK_SHAPES)}")
@@ -298,8 +394,10 @@ def run_mccb_check(argv: list[str]) -> int:
     shapes = QUICK_SHAPES if args.quick else PAPER_SHAPES
     if args.shapes:
         shapes = parse_names(args.shapes, PAPER_SHAPES, "--shapes")
-    if args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if not 0 <= args.seed < 2**32:
+        raise UsageError(f"--seed must be in 0..{2**32 - 1}, got {args.seed}")
+    args.out = args.out or default_out(args, "mccb-check")
+    _check_out(args.out)
     try:
         directory = mccb_reference.resolve_reference_dir(args.mccb_dir)
         references = mccb_reference.load_reference(directory, shapes)
@@ -343,6 +441,13 @@ def run_report(argv: list[str]) -> int:
     return 0
 
 
+def _check_out(out: Path) -> None:
+    try:
+        check_output_dir(out, "--out")
+    except OutputError as exc:
+        raise UsageError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.lasa",
@@ -361,10 +466,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--methods", help=f"comma-separated methods (default: {', '.join(ALL_METHODS)})"
     )
-    parser.add_argument("--out", type=Path, default=Path("reports/lasa"))
+    parser.add_argument("--out", type=Path,
+                        help="output directory (default reports/lasa for every shape and method, "
+                        "else a run folder under runs/lasa/ named after the options)")  # fmt: skip
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes")
     parser.add_argument("--quick", action="store_true",
                         help=f"only {', '.join(QUICK_SHAPES)} (for CI)")  # fmt: skip
+    parser.add_argument(
+        "--force", action="store_true", help="rerun results already in results.csv (default: skip)"
+    )
     return parser
 
 
@@ -380,6 +490,9 @@ def main(argv: list[str] | None = None) -> int:
             args = build_parser().parse_args(argv)
             if args.jobs < 1:
                 raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+            args.argv = argv
+            args.out = args.out or default_out(args, args.protocol)
+            _check_out(args.out)
             return run_experiment(args)
         except SystemExit as exc:
             # parse_names exits with its message: report it as the one-line usage error it is.

@@ -20,9 +20,9 @@ duration of 1 (the LASA experiment's convention); plus the pen-on-board fraction
 from __future__ import annotations
 
 import logging
+import shlex
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 
 import matplotlib
 
@@ -30,11 +30,24 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.cli import MethodSpec  # noqa: E402
+from experiments.code_version import code_version  # noqa: E402
 from experiments.data.lasa import load_shape, paper_constraints  # noqa: E402
 from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
-from experiments.episodes import EpisodeOutcome, EpisodeSpec, result_columns, run_spec  # noqa: E402
-from experiments.files import write_csv_atomically  # noqa: E402
+from experiments.episodes import (  # noqa: E402
+    KEY_COLUMNS,
+    EpisodeOutcome,
+    EpisodeSpec,
+    crash_row,
+    load_outcome,
+    plot_data_path,
+    result_columns,
+    run_spec,
+    save_plot_data,
+)
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks  # noqa: E402
+from experiments.files import write_text_atomically  # noqa: E402
+from experiments.outputs import free_path  # noqa: E402
+from experiments.results import ResultsTable  # noqa: E402
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample  # noqa: E402
 
@@ -45,7 +58,6 @@ LETTER_CENTRE = np.array([0.63, -0.18])
 PEN_HEIGHT = 0.005
 LETTER_DURATION = 8.0
 BOARD_POSE = np.array([*REFERENCE_OBJECT_POSITIONS["WRITING"][0], 0.0, 0.0, 0.0, 1.0])
-DEFAULT_METHODS = (MethodSpec("mc-elmap"), MethodSpec("cartesian"))
 METRIC_COLUMNS = ("ink_frechet_mm", "ink_angular", "ink_jerk", "pen_on_fraction")
 
 
@@ -82,14 +94,18 @@ def ink_scores(ink: np.ndarray, demos: list[np.ndarray]) -> dict:
     }
 
 
+#: The columns that identify a letter episode.
+LETTER_KEY_COLUMNS = ("letter", *KEY_COLUMNS)
+
+
 def run_letter(options) -> int:
-    """Fit, draw and score the letter for each method; write the report in ``options.out``."""
+    """Fit, draw and score the letter for each method; write the report in ``options.out``.
+    Episodes already in its results.csv (same code) are skipped unless ``options.force``."""
     demos = place_on_board(load_shape(options.letter))
-    methods = options.methods if options.methods_given else DEFAULT_METHODS
     times = np.linspace(0.0, LETTER_DURATION, len(demos[0]))
     constraints = paper_constraints(demos)
     specs = []
-    for method in methods:
+    for method in options.methods:
         started = time.perf_counter()
         model = make_method(method.name, n_nodes=100, seed=options.seed, params=method.kwargs)
         model.fit(demos)
@@ -102,39 +118,63 @@ def run_letter(options) -> int:
                 demonstration=demos[0], mode=options.mode, short=options.smoke,
                 record=options.record is not None,
                 fit_seconds=time.perf_counter() - started, seed=options.seed,
+                code_version=code_version(),
             )
         )  # fmt: skip
-    with ProcessPoolExecutor(max_workers=min(options.jobs, len(specs))) as pool:
-        outcomes = list(pool.map(run_spec, specs))
-    rows = []
-    for outcome in outcomes:
-        ink = outcome.series.get("ink", np.zeros((0, 3)))
-        row = {**outcome.row, "letter": options.letter, **ink_scores(np.asarray(ink), demos)}
-        rows.append(row)
-    write_letter_report(options, rows, outcomes, demos)
-    if options.record is not None:
+    columns = ("letter", *METRIC_COLUMNS[:3], *result_columns("write"))
+    table = ResultsTable(options.out / "results.csv", columns, LETTER_KEY_COLUMNS)
+    keys = [table.key({"letter": options.letter, **spec.identity()}) for spec in specs]
+    todo = [i for i, key in enumerate(keys) if options.force or key not in table
+            or table.get(key)["crashed"] == "True"]  # fmt: skip
+    recordings = []
+
+    def finished(index: int, outcome: EpisodeOutcome) -> None:
+        ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))
+        table.add({**outcome.row, "letter": options.letter, **ink_scores(ink, demos)})
+        save_plot_data(outcome, plot_data_path(options.out, keys[todo[index]]))
+        if outcome.recording is not None:
+            recordings.append(outcome.recording)
+
+    def crashed(index: int, reason: str) -> None:
+        table.add({**crash_row(specs[todo[index]], reason), "letter": options.letter})
+
+    try:
+        with table:
+            run_tasks(run_spec, [specs[i] for i in todo], options.jobs, finished, crashed,
+                      desc=f"{options.letter} on the board")  # fmt: skip
+    except Interrupted as stop:
+        table.save()
+        print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "
+              f"kept in {table.path}", file=sys.stderr)  # fmt: skip
+        return INTERRUPT_EXIT_STATUS
+    table.save()
+    if options.record is not None and recordings:
         from experiments.recording import RunRecorder
 
-        with RunRecorder(options.record, application_id="mcelmap-letters") as recorder:
-            for outcome in outcomes:
-                if outcome.recording is not None:
-                    recorder.log_episode(outcome.recording)
+        with RunRecorder(free_path(options.record), application_id="mcelmap-letters") as recorder:
+            for recording in recordings:
+                recorder.log_episode(recording)
+    rows = [table.get(key) for key in keys]
+    outcomes = [load_outcome(table.get(key), plot_data_path(options.out, key)) for key in keys]
+    write_letter_report(options, rows, outcomes, demos)
     for row in rows:
         print(
-            f"{row['method']:<10} success {row['success']!s:<5} pen on "
-            f"{float(row['pen_on_fraction']):.2f}  Fréchet {row['ink_frechet_mm']:.2f} mm  "
-            f"angular {row['ink_angular']:.3f} rad  jerk {row['ink_jerk']:.3g}"
-            + (f"  ({row['reason']})" if row["reason"] else "")
+            f"{row['method']:<10} success {row['success']:<5} pen on "
+            f"{_number(row['pen_on_fraction']):.2f}  Fréchet {_number(row['ink_frechet_mm']):.2f} "
+            f"mm  angular {_number(row['ink_angular']):.3f} rad  jerk "
+            f"{_number(row['ink_jerk']):.3g}" + (f"  ({row['reason']})" if row["reason"] else "")
         )
     print(f"wrote {options.out}/")
     return 0
 
 
+def _number(cell: str) -> float:
+    """A results cell as a number (NaN when empty: a crashed episode has no scores)."""
+    return float(cell) if cell not in ("", None) else float("nan")
+
+
 def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome], demos) -> None:
     out = options.out
-    out.mkdir(parents=True, exist_ok=True)
-    columns = ("letter", *METRIC_COLUMNS[:3], *result_columns("write"))
-    write_csv_atomically(out / "results.csv", columns, rows)
 
     fig, axes = plt.subplots(1, len(outcomes), figsize=(5 * len(outcomes), 5), squeeze=False)
     for ax, outcome, row in zip(axes[0], outcomes, rows, strict=True):
@@ -144,8 +184,8 @@ def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome
         ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))
         if len(ink):
             ax.plot(*letter_view(ink), ".", color="tab:red", ms=1.5, label="ink")
-        ax.set_title(f"{row['method']}: Fréchet {row['ink_frechet_mm']:.1f} mm, "
-                     f"pen on {float(row['pen_on_fraction']):.0%}")  # fmt: skip
+        ax.set_title(f"{row['method']}: Fréchet {_number(row['ink_frechet_mm']):.1f} mm, "
+                     f"pen on {_number(row['pen_on_fraction']):.0%}")  # fmt: skip
         ax.set_aspect("equal")
         ax.set_xlabel("-y (mm)")
         ax.set_ylabel("x (mm)")
@@ -156,20 +196,22 @@ def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome
     plt.close(fig)
 
     header = ["method", "success", "pen on board", "Fréchet (mm)", "angular (rad)", "jerk",
-              "tracking RMS (mm)", "failure"]  # fmt: skip
+              "tracking RMS (mm)", "stopped or invalid"]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
-        cells = [r["method"], str(r["success"]), f"{float(r['pen_on_fraction']):.2f}",
-                 f"{r['ink_frechet_mm']:.2f}", f"{r['ink_angular']:.3f}", f"{r['ink_jerk']:.3g}",
-                 f"{1e3 * float(r['tracking_rms']):.2f}", r["reason"] or ""]  # fmt: skip
+        cells = [r["method"], r["success"], f"{_number(r['pen_on_fraction']):.2f}",
+                 f"{_number(r['ink_frechet_mm']):.2f}", f"{_number(r['ink_angular']):.3f}",
+                 f"{_number(r['ink_jerk']):.3g}", f"{1e3 * _number(r['tracking_rms']):.2f}",
+                 "; ".join(t for t in (r["reason"], r["invalid_reason"]) if t)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
-    command = "python -m experiments.rail " + " ".join(sys.argv[1:])
-    (out / "README.md").write_text(
+    command = shlex.join(["python", "-m", "experiments.rail", *options.argv])
+    write_text_atomically(
+        out / "README.md",
         f"# {options.letter} on the whiteboard\n\nRebuilt by `{command}`. The LASA "
         f"demonstrations are scaled to {100 * LETTER_SIZE:.0f} cm and laid on the board; each "
         f"method's path is drawn with the spring-loaded pen on the simulated UR5e in "
         f"{LETTER_DURATION:.0f} s, and its ink trace is scored against the demonstrations (mm, "
         f"on the board plane; see `experiments/letters.py`).\n\n"
         + "\n".join(lines)
-        + "\n\n![ink](ink.png)\n"
+        + "\n\n![ink](ink.png)\n",
     )

@@ -42,22 +42,41 @@ at the end; ``--record PATH.rrd`` writes a Rerun recording of every episode.
 from __future__ import annotations
 
 import argparse
-import csv
+import dataclasses
 import logging
 import os
+import shlex
 import sys
 import time
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from experiments.cli import MethodSpec, parse_method_specs
+from experiments.cli import MethodSpec, fail, parse_method_specs
+from experiments.code_version import code_version
 from experiments.data import rail as rail_data
-from experiments.episodes import EpisodeOutcome, EpisodeSpec, result_columns, run_spec
+from experiments.episodes import (
+    KEY_COLUMNS,
+    EpisodeOutcome,
+    EpisodeSpec,
+    crash_row,
+    load_outcome,
+    plot_data_path,
+    result_columns,
+    run_spec,
+    save_plot_data,
+)
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks
+from experiments.outputs import (
+    OutputError,
+    check_output_dir,
+    check_output_file,
+    free_path,
+    run_folder,
+)
+from experiments.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, make_method
 from mcelmap.errors import ConfigurationError
@@ -95,6 +114,9 @@ class JobOptions:
     letter: str | None = None
     methods_given: bool = True
     groupings: tuple[str, ...] = ("start",)
+    force: bool = False
+    #: The command-line arguments, for the resume command and the report.
+    argv: tuple[str, ...] = ()
 
 
 def parse_ids(text: str | None, flag: str) -> tuple[int, ...] | None:
@@ -212,50 +234,97 @@ def plan_episodes(
                             group=grouping,
                             start_group=start_group,
                             params=method.params_json,
+                            orientation=options.orientation,
+                            code_version=code_version(),
                         )
                     )
     return specs, fits
 
 
+def result_order(row: dict) -> tuple:
+    """The order of results.csv: grouping, method, placement, start group, user, demonstration."""
+    return (GROUPINGS.index(row["group"]) if row["group"] in GROUPINGS else len(GROUPINGS),
+            row["method"], row["config"], row["start_group"], int(row["test_user"] or 0),
+            int(row["demo"] or 0), row["code_version"])  # fmt: skip
+
+
+def resume_command(options: JobOptions) -> str:
+    """The command that resumes this run (its own arguments, with its output folder)."""
+    argv = list(options.argv)
+    if "--out" not in argv and not any(a.startswith("--out=") for a in argv):
+        argv += ["--out", str(options.out)]
+    return shlex.join(["python", "-m", "experiments.rail", *argv])
+
+
 def run_job(options: JobOptions) -> int:
+    """Fit, plan, run the episodes not yet in ``options.out/results.csv``, write the report."""
     data_dir = resolve_or_download(options.data_dir)
     # Without --users the job learns from every user present, so it loads them all.
     users = sorted({*options.users, *(options.test_users or ())}) if options.users else None
     demos = rail_data.load_skill(data_dir, SKILLS[options.skill], users=users)
     specs, fits = plan_episodes(options, demos)
-    options.out.mkdir(parents=True, exist_ok=True)
-    csv_path = options.out / "results.csv"
     columns = result_columns(options.skill)
-    outcomes: list[EpisodeOutcome] = []
+    table = ResultsTable(options.out / "results.csv", columns, KEY_COLUMNS)
+    keys = [table.key(spec.identity()) for spec in specs]
+    todo = [
+        i for i, key in enumerate(keys)
+        if options.force or key not in table or table.get(key)["crashed"] == "True"
+    ]  # fmt: skip
+    if len(todo) < len(specs):
+        log.warning("%d of %d episodes are already in %s (same code, %s): skipped (--force "
+                    "reruns them)", len(specs) - len(todo), len(specs), table.path,
+                    code_version())  # fmt: skip
     recorder = None
-    if options.record is not None:
+    if options.record is not None and todo:
         from experiments.recording import RunRecorder
 
-        recorder = RunRecorder(options.record, application_id=f"mcelmap-rail-{options.skill}")
+        record = free_path(options.record)
+        if record != options.record:
+            log.warning("--record %s exists: recording to %s", options.record, record)
+        recorder = RunRecorder(record, application_id=f"mcelmap-rail-{options.skill}")
+    fresh: list[EpisodeOutcome] = []
+
+    def finished(index: int, outcome: EpisodeOutcome) -> None:
+        spec = specs[todo[index]]
+        table.add(outcome.row)
+        save_plot_data(outcome, plot_data_path(options.out, keys[todo[index]]))
+        if recorder is not None and outcome.recording is not None:
+            recorder.log_episode(outcome.recording)
+        fresh.append(outcome)
+        log.debug("finished %s", spec.entity_path)
+
+    def crashed(index: int, reason: str) -> None:
+        spec = specs[todo[index]]
+        log.warning("%s: %s", spec.entity_path, reason)
+        table.add(crash_row(spec, reason))
+
     started = time.perf_counter()
-    with open(csv_path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=columns, extrasaction="ignore")
-        writer.writeheader()
-        handle.flush()
-        with ProcessPoolExecutor(max_workers=options.jobs) as pool:
-            futures = [pool.submit(run_spec, spec) for spec in specs]
-            for future in tqdm(as_completed(futures), total=len(futures),
-                               desc=f"{options.skill} episodes", file=sys.stderr):  # fmt: skip
-                outcome = future.result()
-                writer.writerow(outcome.row)
-                handle.flush()
-                if recorder is not None and outcome.recording is not None:
-                    recorder.log_episode(outcome.recording)
-                outcomes.append(outcome)
-    if recorder is not None:
-        recorder.close()
+    try:
+        with table:
+            run_tasks(run_spec, [specs[i] for i in todo], options.jobs, finished, crashed,
+                      desc=f"{options.skill} episodes")  # fmt: skip
+    except Interrupted as stop:
+        table.save(result_order)
+        print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "
+              f"finished and kept in {table.path}; the report was not rebuilt. Resume with:\n"
+              f"  {resume_command(options)}", file=sys.stderr)  # fmt: skip
+        return INTERRUPT_EXIT_STATUS
+    finally:
+        if recorder is not None:
+            recorder.close()
+    table.save(result_order)
     elapsed = time.perf_counter() - started
     from experiments.rail_report import summary_table, write_report
 
-    write_report(options, outcomes, fits, elapsed)
+    # The report is of every row the current code made here, this run's and earlier ones'.
+    current = sorted((r for r in table.rows if r["code_version"] == code_version()),
+                     key=result_order)  # fmt: skip
+    outcomes = [load_outcome(r, plot_data_path(options.out, table.key(r))) for r in current]
+    write_report(options, outcomes, fits, elapsed, ran=len(todo),
+                 other_versions=len(table.rows) - len(current))  # fmt: skip
     print(summary_table(outcomes))
-    print(f"{len(outcomes)} episodes in {elapsed:.1f} s; wrote {options.out}/"
-          + (f" and {options.record}" if options.record else ""))  # fmt: skip
+    print(f"{len(todo)} episodes run in {elapsed:.1f} s, {len(specs) - len(todo)} already done; "
+          f"wrote {options.out}/" + (f" and {recorder.path}" if recorder else ""))  # fmt: skip
     return 0
 
 
@@ -316,7 +385,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--test-users", help="users whose start poses are reproduced "
                         "(default: the --users)")  # fmt: skip
     rail_data.add_data_dir_argument(parser)
-    parser.add_argument("--out", type=Path, help="output directory (default reports/rail/<skill>)")
+    parser.add_argument("--out", type=Path,
+                        help="output directory (default: reports/rail/<skill> for the full run, "
+                        "--method all --group both with the default settings; else a folder "
+                        "under runs/rail/ named after the options)")  # fmt: skip
     parser.add_argument("--record", type=Path, metavar="PATH.rrd", help="write a Rerun recording")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes")
     parser.add_argument("--seed", type=int, default=0,
@@ -333,7 +405,51 @@ def build_parser() -> argparse.ArgumentParser:
                         help="tool orientation: straight down, or the demonstration's "
                         "(slerp of its raw end-effector quaternions)")  # fmt: skip
     parser.add_argument("--letter", help="with --skill write: a LASA shape drawn on the board")
+    parser.add_argument(
+        "--force", action="store_true", help="rerun episodes already in results.csv (default: skip)"
+    )
     return parser
+
+
+def is_full_run(options: JobOptions) -> bool:
+    """Whether the run is the documented full one, whose report lives in ``reports/rail``:
+    every method, both groupings, every user and placement, the default settings."""
+    return (
+        options.letter is None
+        and tuple(m.spec for m in options.methods) == ALL_METHODS
+        and options.groupings == GROUPINGS
+        and options.users is None
+        and options.test_users is None
+        and options.configs is None
+        and not options.smoke
+        and (options.seed, options.mode, options.orientation) == (0, "dynamic", "down")
+    )
+
+
+def describe_run(options: JobOptions) -> str:
+    """The options that decide the results, as text (names the run folder)."""
+    parts = [options.skill, *(f"letter={options.letter}",) * bool(options.letter),
+             "group=" + "+".join(options.groupings),
+             "method=" + "+".join(m.spec for m in options.methods)]  # fmt: skip
+    for name in ("users", "test_users", "configs"):
+        value = getattr(options, name)
+        if value is not None:
+            parts.append(f"{name}={'+'.join(map(str, value))}")
+    defaults = {"seed": 0, "mode": "dynamic", "orientation": "down"}
+    parts += [f"{k}={getattr(options, k)}" for k, v in defaults.items() if getattr(options, k) != v]
+    return " ".join(parts + ["smoke"] * options.smoke)
+
+
+def default_out(options: JobOptions) -> Path:
+    """``reports/rail/<skill>`` (or ``write_<letter>``) for a full run, else a run folder."""
+    name = f"write_{options.letter}" if options.letter else options.skill
+    full = options.letter is not None and not options.methods_given and not options.smoke
+    if is_full_run(options) or (full and (options.seed, options.mode) == (0, "dynamic")):
+        return Path("reports/rail") / name
+    return run_folder("rail", describe_run(options))
+
+
+SEED_LIMIT = 2**32
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -347,22 +463,34 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be >= 1")
+    if not 0 <= args.seed < SEED_LIMIT:
+        parser.error(f"--seed must be in 0..{SEED_LIMIT - 1}, got {args.seed}")
     if args.letter and args.skill != "write":
         parser.error("--letter needs --skill write")
+    if args.letter:
+        from experiments.data.lasa import UnknownShapeError, load_shape
+
+        try:
+            load_shape(args.letter)
+        except UnknownShapeError as exc:
+            parser.error(f"--letter: {exc}")
     if args.record is not None and args.record.suffix != ".rrd":
         parser.error(f"--record {args.record}: the file name must end in .rrd")
     configs = None if args.config == "all" else parse_ids(args.config, "--config")
-    out = args.out or Path("reports/rail") / (f"write_{args.letter}" if args.letter else args.skill)
     options = JobOptions(
         skill=args.skill,
-        methods=parse_methods("mc-elmap" if args.method is None else args.method),
+        methods=parse_methods(
+            args.method
+            if args.method is not None
+            else ("mc-elmap,cartesian" if args.letter else "mc-elmap")
+        ),
         groupings=GROUPINGS if args.group == "both" else (args.group,),
         methods_given=args.method is not None,
         configs=configs,
         users=parse_ids(args.users, "--users"),
         test_users=parse_ids(args.test_users, "--test-users"),
         data_dir=args.data_dir,
-        out=out,
+        out=Path("."),
         record=args.record,
         jobs=args.jobs,
         seed=args.seed,
@@ -370,7 +498,16 @@ def main(argv: list[str] | None = None) -> int:
         mode=args.mode,
         orientation=args.orientation,
         letter=args.letter,
+        force=args.force,
+        argv=tuple(argv),
     )
+    options = dataclasses.replace(options, out=args.out or default_out(options))
+    try:
+        check_output_dir(options.out, "--out")
+        if options.record is not None:
+            check_output_file(options.record, "--record")
+    except OutputError as exc:
+        raise fail(str(exc)) from None
     try:
         if options.letter:
             from experiments.letters import run_letter
@@ -383,6 +520,9 @@ def main(argv: list[str] | None = None) -> int:
     except rail_data.RailDataError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # before any episode ran (the episodes handle their own)
+        print("interrupted before any episode ran: nothing was written", file=sys.stderr)
+        return INTERRUPT_EXIT_STATUS
 
 
 if __name__ == "__main__":

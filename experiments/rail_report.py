@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import inspect
 import json
 import shlex
-import sys
 from collections import defaultdict
 from pathlib import Path
 
@@ -16,8 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.episodes import EpisodeOutcome, result_columns  # noqa: E402
-from experiments.files import write_csv_atomically  # noqa: E402
+from experiments.episodes import EpisodeOutcome  # noqa: E402
+from experiments.files import write_text_atomically  # noqa: E402
 from experiments.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
 from experiments.rail import ALL_STARTS, POOLED_START_SKILLS  # noqa: E402
 from experiments.rail import GROUPINGS as JOB_GROUPINGS  # noqa: E402
@@ -89,8 +89,13 @@ def _mean(values) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def _is_true(cell: object) -> bool:
+    """A results.csv cell as a flag (cells are strings: ``"True"``, ``"False"``, ``""``)."""
+    return str(cell) == "True"
+
+
 def _success(rows: list[dict]) -> str:
-    return f"{sum(str(x['success']) == 'True' for x in rows)}/{len(rows)}"
+    return f"{sum(_is_true(x['success']) for x in rows)}/{len(rows)}"
 
 
 def summary_rows(outcomes: list[EpisodeOutcome], with_group: bool = True) -> list[dict]:
@@ -105,10 +110,12 @@ def summary_rows(outcomes: list[EpisodeOutcome], with_group: bool = True) -> lis
             "models": len({x.get("start_group", ALL_STARTS) for x in r}),
             "episodes": len(r),
             "success": _success(r),
-            "failed": sum(bool(x["reason"]) for x in r),
+            "stopped": sum(bool(x["reason"]) and not _is_true(x.get("crashed")) for x in r),
             "tracking RMS (mm)": f"{1e3 * _mean(x['tracking_rms'] for x in r):.2f}",
             "tracking max (mm)": f"{1e3 * _mean(x['tracking_max'] for x in r):.2f}",
-            "unwanted contacts": sum(int(x["unwanted_contacts"]) for x in r),
+            "unwanted contacts": sum(int(x["unwanted_contacts"] or 0) for x in r),
+            "invalid": sum(_is_true(x["completed"]) and not _is_true(x["valid"]) for x in r),
+            "crashed": sum(_is_true(x.get("crashed")) for x in r),
         }
         if "n_presses" in r[0]:
             entry["presses (mean)"] = f"{_mean(x['n_presses'] for x in r):.2f}"
@@ -158,16 +165,6 @@ def summary_table(outcomes: list[EpisodeOutcome]) -> str:
     """The end-of-run table: success, presses, tracking error, contacts per grouping, method
     and configuration."""
     return markdown_table(summary_rows(outcomes))
-
-
-def write_sorted_csv(outcomes: list[EpisodeOutcome], skill: str, path: Path) -> None:
-    """Rewrite ``results.csv`` in a stable order, atomically (temporary file, rename)."""
-    rows = sorted(
-        (o.row for o in outcomes),
-        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["config"],
-                       str(r.get("start_group", "")), r["test_user"], r["demo"]),
-    )  # fmt: skip
-    write_csv_atomically(path, result_columns(skill), rows)
 
 
 PANEL_COLUMNS = 4
@@ -257,7 +254,7 @@ def plot_success(outcomes: list[EpisodeOutcome], path: Path) -> None:
     for ax, grouping in zip(axes[0], groupings, strict=True):
         for k, config in enumerate(configs):
             rates = [
-                np.mean([bool(o.row["success"]) for o in groups[grouping, m, config]])
+                np.mean([_is_true(o.row["success"]) for o in groups[grouping, m, config]])
                 if (grouping, m, config) in groups
                 else 0.0
                 for m in methods
@@ -379,9 +376,44 @@ def fit_table_cells(summary: dict) -> dict[str, str]:
     }
 
 
-def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: float) -> None:
+#: The settings that tell apart rows of one results.csv beyond grouping, method and
+#: placement; when they differ, the report's method labels say how.
+SETTING_COLUMNS = ("seed", "mode", "orientation", "smoke", "train_users")
+
+
+def label_settings(outcomes: list[EpisodeOutcome]) -> list[EpisodeOutcome]:
+    """The outcomes with each row's method labelled by the settings that differ between rows
+    (``mc-elmap [seed=1]``), so rows of different settings are never counted together."""
+    differing = [c for c in SETTING_COLUMNS if len({o.row.get(c, "") for o in outcomes}) > 1]
+    if not differing:
+        return outcomes
+    labelled = []
+    for o in outcomes:
+        settings = ", ".join(f"{c}={o.row.get(c, '')}" for c in differing)
+        row = {**o.row, "method": f"{o.row['method']} [{settings}]"}
+        labelled.append(dataclasses.replace(o, row=row))
+    return labelled
+
+
+def _invalid_text(row: dict) -> str:
+    return f"invalid: {row['invalid_reason']}" if row.get("invalid_reason") else ""
+
+
+def write_report(
+    options,
+    outcomes: list[EpisodeOutcome],
+    fits: dict,
+    elapsed: float,
+    ran: int | None = None,
+    other_versions: int = 0,
+) -> None:
+    """README.md and the figures of ``options.out`` from ``outcomes`` (every row of the
+    current code there); ``ran`` of them ran now, in ``elapsed`` s; ``other_versions``: rows
+    of other code kept in results.csv and left out of the report."""
     out = options.out
-    write_sorted_csv(outcomes, options.skill, out / "results.csv")
+    outcomes = label_settings(outcomes)
+    ran = len(outcomes) if ran is None else ran
+    missing_series = sum(1 for o in outcomes if not len(o.path))
     figures = ["success.png", "paths.png", "signals.png"]
     plot_paths(outcomes, fits, out / "paths.png")
     plot_signals(outcomes, options.skill, out / "signals.png", fits)
@@ -397,7 +429,7 @@ def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: f
                                                                     kv[0][3], *kv[0][1:3]))
     ]  # fmt: skip
     failures = sorted(
-        (o.row for o in outcomes if o.row["reason"]),
+        (o.row for o in outcomes if o.row["reason"] or _invalid_text(o.row)),
         key=lambda r: (_group_rank(_row_group(r)), r["method"], r["config"], r["test_user"],
                        r["demo"]),
     )  # fmt: skip
@@ -405,13 +437,31 @@ def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: f
         "\n".join(
             f"- {r['method']}, {GROUP_TITLES.get(_row_group(r), '') or 'model'} "
             f"(configuration {r['config']}, start group {r.get('start_group', 'all')}), user "
-            f"{r['test_user']} demo {r['demo']}: {r['reason']}"
+            f"{r['test_user']} demo {r['demo']}: "
+            + "; ".join(t for t in (r["reason"], _invalid_text(r)) if t)
             for r in failures
         )
         if failures
         else "None."
     )
-    command = "python -m experiments.rail " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = shlex.join(["python", "-m", "experiments.rail", *options.argv])
+    earlier = (
+        f", {len(outcomes) - ran} of them from earlier runs of the same code in this folder"
+        if ran < len(outcomes)
+        else ""
+    )
+    kept = (
+        f" results.csv also keeps {other_versions} rows of other code versions (column "
+        "`code_version`), not shown here."
+        if other_versions
+        else ""
+    )
+    unplotted = (
+        f" The figures leave out {missing_series} episodes whose plot data this folder does not "
+        "keep (`.episodes/` is not committed): rerun with `--force` to draw them."
+        if missing_series
+        else ""
+    )
     record = (
         f"\nRecording: `{options.record}`; open it with `rerun {options.record}`.\n"
         if options.record
@@ -428,13 +478,19 @@ def write_report(options, outcomes: list[EpisodeOutcome], fits: dict, elapsed: f
     text = (
         f"""# RAIL {options.skill}
 
-Rebuilt by `{command}` ({len(outcomes)} episodes, {elapsed:.0f} s wall time, {options.jobs}
-processes, {options.mode} simulation). Each method is fitted per training group to the
-demonstrations of the training users; each episode reproduces one test demonstration from its
-start to its end (the paper's constraints), tracked on the simulated UR5e in the scene built
+Rebuilt by `{command}` ({len(outcomes)} episodes{earlier}; {ran} run in {elapsed:.0f} s wall
+time, {options.jobs} processes, {options.mode} simulation).{kept}{unplotted}
+
+Each method is fitted per training group to the demonstrations of the training users; each
+episode reproduces one test demonstration from its start to its end (the paper's constraints),
+tracked on the simulated UR5e in the scene built
 from that demonstration's object pose. Per-episode rows (lengths in m, forces in N, times in s)
 are in `results.csv`; its `group` and `start_group` columns say which model (grouping, start
 pose or `all`) reproduced each episode, `method` the method's spec and `params` its parameters.
+A success needs a valid episode: the arm followed the planned path (no IK failure, no
+joint-limit hit, no MuJoCo warning, tracking error at most 30 mm: `envs.episode.validity`);
+`invalid` counts the completed episodes that were not, `stopped` those that ended early,
+`crashed` those whose worker failed (rerun on resume).
 
 Training groups:
 
@@ -468,7 +524,7 @@ Successful episodes per method, the groupings side by side.
         + "\n\n".join(f"![{f}]({f})" for f in figures)
         + "\n"
     )
-    (out / "README.md").write_text(text)
+    write_text_atomically(out / "README.md", text)
 
 
 def write_index(root: Path) -> Path:

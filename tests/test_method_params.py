@@ -134,7 +134,6 @@ def test_commas_inside_brackets_do_not_split_and_specs_round_trip():
         ("mc-elmap:n_nodes=1,n_nodes=2", ["n_nodes given twice"]),
         ("mc-elmap:n_nodes=", ["n_nodes= has no value"]),
         ("mc-elmap:weighting=(1,0", ["unclosed bracket"]),
-        ("cartesian,cartesian", ["cartesian given twice"]),
         ("", ["unknown or empty"]),
     ],
 )
@@ -162,9 +161,9 @@ def test_help_lists_the_method_names(capsys):
 
 def _fake_result():
     return SimpleNamespace(
-        success=True, reason="", completed=True, tracking_rms=1e-4, tracking_max=2e-4,
-        unwanted_contacts=0, ik_failures=0, ik_fallbacks=0, joint_limit_hits=0,
-        physics_warnings=0, start=None, sim_time=1.0, task=None, series=None,
+        success=True, valid=True, invalid_reason="", reason="", completed=True,
+        tracking_rms=1e-4, tracking_max=2e-4, unwanted_contacts=0, ik_failures=0, ik_fallbacks=0,
+        joint_limit_hits=0, physics_warnings=0, start=None, sim_time=1.0, task=None, series=None,
     )  # fmt: skip
 
 

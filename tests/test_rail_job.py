@@ -256,8 +256,10 @@ def _outcome(group, start_group, method, config, user, success):
     from experiments.episodes import EpisodeOutcome
 
     row = {"skill": "press", "config": config, "group": group, "start_group": start_group,
-           "method": method, "params": "{}", "test_user": user, "demo": config, "success": success,
-           "reason": "", "tracking_rms": 1e-4, "tracking_max": 2e-4, "unwanted_contacts": 0,
+           "method": method, "params": "{}", "test_user": user, "demo": config,
+           "success": str(success), "completed": "True", "valid": str(success),
+           "crashed": "False", "invalid_reason": "" if success else "3 IK failures", "reason": "",
+           "tracking_rms": 1e-4, "tracking_max": 2e-4, "unwanted_contacts": 0,
            "n_presses": 2}  # fmt: skip
     path = np.linspace([0.5, -0.3, 0.3], [0.7, -0.3, 0.1], 20)
     return EpisodeOutcome(row, None, {}, path, path)
@@ -281,7 +283,8 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
         for g in ("start", "placement") for c in (0, 1) for s in ("0",) for u in (1, 2)
     ]  # fmt: skip
     options = SimpleNamespace(out=tmp_path, skill="press", jobs=1, mode="kinematic", record=None,
-                              groupings=("start", "placement"))  # fmt: skip
+                              groupings=("start", "placement"),
+                              argv=("--skill", "press"))  # fmt: skip
     rail_report.write_report(options, outcomes, fits, 1.0)
     text = (tmp_path / "README.md").read_text()
     header = ("| method | per start pose, config 0 | per start pose, config 1 | "
@@ -291,9 +294,7 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
     assert f"| {spec} | 2/2 | 2/2 | 4/4 | 1/2 | 1/2 | 2/4 |" in text
     assert "`--group start`, the paper's protocol" in text and "`--group placement`" in text
     assert '| {"stretch_gain": 1} |' in text
-    with open(tmp_path / "results.csv", newline="") as handle:
-        rows = list(csv.DictReader(handle))
-    assert [r["group"] for r in rows] == ["start"] * 4 + ["placement"] * 4
+    assert "user 2 demo 0: invalid: 3 IK failures" in text
     assert rail_report._panel_title("start", spec, 0, fits) == (
         f"{spec}\nconfiguration 0, per start pose (starts 0, 1, 2)"
     )
