@@ -5,6 +5,9 @@
 ``python -m experiments.lasa mccb-check [--mccb-dir DIR] [--shapes ...] [--out reports/lasa]``
 ``python -m experiments.lasa report [--out reports/lasa]``  (rebuild README.md from the CSVs)
 
+The full run (every shape and method) writes to ``reports/lasa``; ``--quick``, ``--shapes``
+or ``--methods`` write to a run folder under ``runs/lasa/`` unless ``--out`` says where.
+
 For each shape (7 demonstrations of 1000 points, mm) every method is fitted once to all seven
 demonstrations and reproduces the shape with 100 nodes. The ``--protocol`` says from where
 and against what:
@@ -28,11 +31,12 @@ rows of ``lasa_metrics.csv``. The reference directory is ``--mccb-dir``, else
 ``$MCELMAP_MCCB_DIR``, else ``../shared/data/mccb`` relative to the current directory.
 
 Layout of ``--out`` (one sub-folder per part, so a run of one part keeps the others):
-``<protocol>/results.csv`` (one row per shape and method, appended as each shape finishes, so
-an interrupted run keeps what it finished), ``<protocol>/boxplots.png``,
-``<protocol>/shapes.png``, ``<protocol>/run.json``; ``mccb-check/results.csv`` (one row per
-shape, demonstration and source), ``mccb-check/ratios.png``, ``mccb-check/run.json``; and
-``README.md``, rebuilt after every run from whichever of the parts exist.
+``<protocol>/results.csv`` (one row per shape, method and code version, appended as each
+shape finishes; a rerun skips what the same code finished, ``--force`` reruns it),
+``<protocol>/boxplots.png``, ``<protocol>/shapes.png``, ``<protocol>/run.json``;
+``mccb-check/results.csv`` (one row per shape, demonstration and source),
+``mccb-check/ratios.png``, ``mccb-check/run.json``; and ``README.md``, rebuilt after every
+run from whichever of the parts exist.
 """
 
 from __future__ import annotations

@@ -34,9 +34,17 @@ item ``key=value`` belongs to the method before it; grammar in :mod:`experiments
 ``n_nodes`` parameter overrides the job's :data:`N_NODES`. results.csv gives each row's
 canonical spec (``method``, sorted keys) and its parameters as JSON (``params``).
 
-Episodes run in parallel processes; each finished episode is appended to ``results.csv`` at
-once, so an interrupted run keeps what it finished. ``README.md`` and the figures are written
-at the end; ``--record PATH.rrd`` writes a Rerun recording of every episode.
+Where it writes (:mod:`experiments.outputs`): the full run (``--method all --group both``,
+every user and placement, default settings) to ``reports/rail/<skill>``, any other to a run
+folder under ``runs/rail/``, unless ``--out``. Episodes run in worker processes
+(:mod:`experiments.executor`); each finished episode is appended to ``results.csv`` at once,
+keyed by its identity (:data:`experiments.episodes.KEY_COLUMNS`, code version included), and
+a rerun of the same command skips the episodes the same code finished there (``--force``
+reruns them). A crashed episode is its own row and is rerun on resume; Ctrl-C or SIGTERM
+keeps every finished row, prints the command that resumes and exits 130. ``README.md`` and
+the figures are rebuilt at the end from every row of the current code in the folder;
+``--record PATH.rrd`` writes a Rerun recording of the episodes run (to ``PATH-2.rrd``... if
+``PATH`` exists: an earlier run's recording is never overwritten).
 """
 
 from __future__ import annotations
@@ -452,13 +460,9 @@ def default_out(options: JobOptions) -> Path:
 SEED_LIMIT = 2**32
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    if argv[:1] == ["download"]:
-        return rail_data.main_download(argv[1:])
-    if argv[:1] == ["summary"]:
-        return summarise(argv[1:])
+def parse_options(argv: list[str]) -> JobOptions:
+    """The job's options from its command line, every flag checked (output paths included)
+    before any work; a bad one exits with one line naming it (status 2)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.jobs < 1:
@@ -508,6 +512,17 @@ def main(argv: list[str] | None = None) -> int:
             check_output_file(options.record, "--record")
     except OutputError as exc:
         raise fail(str(exc)) from None
+    return options
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    if argv[:1] == ["download"]:
+        return rail_data.main_download(argv[1:])
+    if argv[:1] == ["summary"]:
+        return summarise(argv[1:])
+    options = parse_options(argv)
     try:
         if options.letter:
             from experiments.letters import run_letter

@@ -157,9 +157,27 @@ def test_a_smoke_run_never_touches_reports(tmp_path, monkeypatch):
     assert (folder / "results.csv").is_file() and (folder / "README.md").is_file()
 
 
+def test_the_rebuild_command_runs_every_full_run_into_reports():
+    import argparse
+
+    from experiments import rebuild
+
+    args = argparse.Namespace(jobs=2, force=False, data_dir=None, only=rebuild.PARTS)
+    commands = [command[2:] for _, command in rebuild.plan(args)]
+    rail_runs = [c[1:] for c in commands if c[0] == "experiments.rail" and c[1] != "summary"]
+    outs = sorted(str(rail.parse_options(argv).out) for argv in rail_runs)
+    assert outs == [f"reports/rail/{name}" for name in sorted(
+        ["press", "push", "reach", "write", "press_new_users", "push_new_users", "write_RShape"]
+    )]  # fmt: skip
+    assert ["experiments.rail", "summary"] in commands
+    assert ["experiments.lasa", "--protocol", "per-demo", "--jobs", "2"] in commands
+
+
 def test_lasa_partial_runs_write_to_a_run_folder():
     args = lasa.build_parser().parse_args([])
     assert lasa.default_out(args, "paper") == Path("reports/lasa")
+    args = lasa.build_parser().parse_args(["--protocol", "per-demo"])
+    assert lasa.default_out(args, "per-demo") == Path("reports/lasa")
     for argv in (["--quick"], ["--shapes", "Line"], ["--methods", "cartesian"]):
         out = lasa.default_out(lasa.build_parser().parse_args(argv), "paper")
         assert out.parts[:2] == (*RUNS_DIR.parts, "lasa")

@@ -1,0 +1,123 @@
+"""Rebuild everything under ``reports/``: every full run, in order.
+
+``python -m experiments.rebuild [--data-dir DIR] [--jobs N] [--only rail,lasa,bench,quickstart]
+[--force]``
+
+Only full runs write to ``reports/`` (:mod:`experiments.outputs`); this is the one command
+that runs them all. Each step is resumable like the job it runs: a step interrupted or
+rerun skips what the same code already finished there (``--force`` reruns everything). A step
+that fails is reported and the others still run; Ctrl-C stops the whole rebuild (exit 130)
+after the running step keeps what it finished. On 2 cores the RAIL part takes about 15
+minutes, LASA about 4, the benchmarks about 3.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import shlex
+import signal
+import subprocess
+import sys
+import time
+
+from experiments.data import rail as rail_data
+from experiments.executor import INTERRUPT_EXIT_STATUS
+
+log = logging.getLogger(__name__)
+
+#: The methods of the new-users runs (users 1-6 learn, 7 and 8 are tried).
+NEW_USER_METHODS = "mc-elmap,cartesian,mccb,dmp"
+
+
+def rail_steps(common: list[str]) -> list[list[str]]:
+    """The RAIL job's full runs, as argument lists of ``python -m experiments.rail``."""
+    steps = [["--skill", s, "--method", "all", "--group", "both", *common]
+             for s in ("press", "push", "reach", "write")]  # fmt: skip
+    for skill in ("press", "push"):
+        steps.append(["--skill", skill, "--users", "1,2,3,4,5,6", "--test-users", "7,8",
+                      "--method", NEW_USER_METHODS, "--group", "both", *common,
+                      "--out", f"reports/rail/{skill}_new_users"])  # fmt: skip
+    steps.append(["--skill", "write", "--letter", "RShape", *common])
+    steps.append(["summary"])
+    return steps
+
+
+def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
+    """(part, command) for every step of the parts asked for."""
+    jobs = ["--jobs", str(args.jobs)]
+    force = ["--force"] * args.force
+    data = ["--data-dir", str(args.data_dir)] if args.data_dir else []
+    python = [sys.executable, "-m"]
+    steps = [
+        ("rail", [*python, "experiments.rail", *a]) for a in rail_steps([*jobs, *data, *force])
+    ]
+    steps += [
+        ("lasa", [*python, "experiments.lasa", *jobs, *force]),
+        ("lasa", [*python, "experiments.lasa", "--protocol", "per-demo", *jobs, *force]),
+        ("lasa", [*python, "experiments.lasa", "mccb-check"]),
+        ("bench", [*python, "experiments.bench", "fit"]),
+        ("bench", [*python, "experiments.bench", "sim"]),
+        ("quickstart", [*python, "experiments.quickstart"]),
+    ]
+    return [step for step in steps if step[0] in args.only]
+
+
+def run_step(command: list[str]) -> int:
+    """Run one job as its own process (it handles its own interrupts); a SIGTERM sent to the
+    rebuild is passed on to it. Its exit status."""
+    process = subprocess.Popen(command)
+    previous = signal.signal(signal.SIGTERM, lambda *_: process.send_signal(signal.SIGTERM))
+    try:
+        while True:
+            try:
+                return process.wait()
+            except KeyboardInterrupt:  # the job got the terminal's Ctrl-C too: let it finish
+                continue
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+PARTS = ("rail", "lasa", "bench", "quickstart")
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.rebuild",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    rail_data.add_data_dir_argument(parser)
+    parser.add_argument("--jobs", type=int, default=2, help="processes per job (default 2)")
+    parser.add_argument(
+        "--only", default=",".join(PARTS), help=f"comma-separated of: {', '.join(PARTS)}"
+    )
+    parser.add_argument("--force", action="store_true", help="rerun what is already done")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    args.only = tuple(p.strip() for p in args.only.split(",") if p.strip())
+    unknown = sorted(set(args.only) - set(PARTS))
+    if unknown or not args.only:
+        parser.error(f"--only: unknown or empty {unknown or args.only}; choose from "
+                     f"{', '.join(PARTS)}")  # fmt: skip
+    if args.jobs < 1:
+        parser.error("--jobs must be >= 1")
+    failed = []
+    for _part, command in plan(args):
+        shown = shlex.join(["python", *command[1:]])
+        print(f"== {shown}", flush=True)
+        started = time.perf_counter()
+        code = run_step(command)
+        if code == INTERRUPT_EXIT_STATUS:
+            print("rebuild interrupted: rerun the same command to resume", file=sys.stderr)
+            return INTERRUPT_EXIT_STATUS
+        if code:
+            failed.append(shown)
+        print(f"== exit {code} after {time.perf_counter() - started:.0f} s", flush=True)
+    for command in failed:
+        print(f"FAILED: {command}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
