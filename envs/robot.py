@@ -18,7 +18,16 @@ from pathlib import Path
 import numpy as np
 from dm_control import composer, mjcf
 
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+
+def _assets_dir() -> Path:
+    """The MJCF files: ``envs/assets`` in an installed wheel (the build maps the project's
+    top-level ``assets/`` there), else ``assets/`` beside ``envs/`` in a source checkout."""
+    here = Path(__file__).resolve().parent
+    installed = here / "assets"
+    return installed if installed.is_dir() else here.parent / "assets"
+
+
+ASSETS_DIR = _assets_dir()
 UR5E_XML = ASSETS_DIR / "ur5e.xml"
 
 #: DH parameters of the UR5e (m, rad), standard convention T_i = Rz(q) Tz(d) Tx(a) Rx(alpha).

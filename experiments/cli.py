@@ -14,6 +14,7 @@ else is kept as the raw string (``init=first``). Keys and values are checked aga
 
 from __future__ import annotations
 
+import argparse
 import ast
 import json
 import logging
@@ -25,6 +26,24 @@ from mcelmap.baselines import ALL_METHODS, check_method_params
 from mcelmap.errors import ConfigurationError
 
 log = logging.getLogger(__name__)
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """``--help`` of every command: descriptions as written, and every option's default
+    (appended unless the help text already says it; flags and unset options have none)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        default = action.default
+        if (
+            "default" in text
+            or default is None
+            or default is False
+            or default == argparse.SUPPRESS
+            or not action.option_strings
+        ):
+            return text
+        return f"{text} (default: %(default)s)" if text else "default: %(default)s"
 
 
 def parse_names(text: str, valid: tuple[str, ...], flag: str) -> tuple[str, ...]:

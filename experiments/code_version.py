@@ -17,32 +17,41 @@ from pathlib import Path
 
 import mcelmap
 
-_ROOT = Path(__file__).resolve().parent.parent
-#: What the digest covers, relative to the project root: directories (every .py, .pyx and .xml
-#: file under them) and single files.
-SOURCES = (
-    "mcelmap",
-    "envs",
-    "assets",
-    "experiments/data",
-    "experiments/cli.py",
-    "experiments/episodes.py",
-    "experiments/executor.py",
-    "experiments/rail.py",
-    "experiments/letters.py",
-    "experiments/lasa.py",
-)
+#: What the digest covers: (label, path relative to its package) for the method, the
+#: simulation, its MJCF files and the modules of the jobs that fill the rows.
+_EXPERIMENT_SOURCES = (
+    "data", "cli.py", "episodes.py", "executor.py", "rail.py", "letters.py", "lasa.py",
+)  # fmt: skip
 _SUFFIXES = frozenset({".py", ".pyx", ".xml"})
 
 
-def _source_files(root: Path) -> list[Path]:
+def _roots() -> list[tuple[str, Path]]:
+    """(label, file or directory) of every source the digest covers, located through the
+    imported packages, so a checkout and an installed wheel give the same labels."""
+    import envs
+    import experiments
+    from envs.robot import ASSETS_DIR
+
+    experiments_dir = Path(experiments.__file__).resolve().parent
+    return [
+        ("mcelmap", Path(mcelmap.__file__).resolve().parent),
+        ("envs", Path(envs.__file__).resolve().parent),
+        ("assets", ASSETS_DIR),
+        *((f"experiments/{name}", experiments_dir / name) for name in _EXPERIMENT_SOURCES),
+    ]
+
+
+def _source_files() -> list[tuple[str, Path]]:
     files = []
-    for entry in SOURCES:
-        path = root / entry
-        if path.is_dir():
-            files += [p for p in path.rglob("*") if p.suffix in _SUFFIXES and p.is_file()]
-        elif path.is_file():
-            files.append(path)
+    for label, root in _roots():
+        if root.is_file():
+            files.append((label, root))
+            continue
+        for path in root.rglob("*"):
+            inside = path.relative_to(root)
+            # An installed envs/ holds the assets too: they are counted once, as assets/.
+            if path.suffix in _SUFFIXES and path.is_file() and inside.parts[0] != "assets":
+                files.append((f"{label}/{inside.as_posix()}", path))
     return sorted(files)
 
 
@@ -50,8 +59,8 @@ def _source_files(root: Path) -> list[Path]:
 def code_version() -> str:
     """``"<release>+<12 hex digits>"``, e.g. ``"0.1.0+3f2a9c01b7de"`` (see the module doc)."""
     digest = hashlib.sha256()
-    for path in _source_files(_ROOT):
-        digest.update(path.relative_to(_ROOT).as_posix().encode())
+    for label, path in _source_files():
+        digest.update(label.encode())
         digest.update(b"\0")
         digest.update(path.read_bytes())
         digest.update(b"\0")

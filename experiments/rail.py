@@ -62,7 +62,7 @@ from pathlib import Path
 
 import numpy as np
 
-from experiments.cli import MethodSpec, fail, parse_method_specs
+from experiments.cli import HelpFormatter, MethodSpec, fail, parse_method_specs
 from experiments.code_version import code_version
 from experiments.data import rail as rail_data
 from experiments.episodes import (
@@ -266,7 +266,7 @@ def resume_command(options: JobOptions) -> str:
 
 def run_job(options: JobOptions) -> int:
     """Fit, plan, run the episodes not yet in ``options.out/results.csv``, write the report."""
-    data_dir = resolve_or_download(options.data_dir)
+    data_dir = rail_data.find_or_download(options.data_dir)
     # Without --users the job learns from every user present, so it loads them all.
     users = sorted({*options.users, *(options.test_users or ())}) if options.users else None
     demos = rail_data.load_skill(data_dir, SKILLS[options.skill], users=users)
@@ -336,26 +336,10 @@ def run_job(options: JobOptions) -> int:
     return 0
 
 
-def resolve_or_download(flag: Path | None) -> Path:
-    """The data directory; with none given and nothing cached, download it first."""
-    try:
-        return rail_data.resolve_data_dir(flag)
-    except rail_data.RailDataNotFoundError:
-        if flag is not None or os.environ.get(rail_data.ENV_VAR):
-            raise
-    log.warning("no RAIL data given or cached: downloading it (python -m experiments.rail "
-                "download)")  # fmt: skip
-    return rail_data.download()
-
-
-def summarise(argv: list[str]) -> int:
-    """``summary [--reports DIR]``: rebuild DIR/README.md from DIR/<skill>/results.csv."""
+def summarise(args: argparse.Namespace) -> int:
+    """``summary``: rebuild REPORTS/README.md from REPORTS/<skill>/results.csv."""
     from experiments.rail_report import write_index
 
-    parser = argparse.ArgumentParser(prog="python -m experiments.rail summary",
-                                     description=summarise.__doc__)  # fmt: skip
-    parser.add_argument("--reports", type=Path, default=Path("reports/rail"))
-    args = parser.parse_args(argv)
     try:
         print(f"wrote {write_index(args.reports)}")
     except FileNotFoundError as exc:
@@ -364,12 +348,55 @@ def summarise(argv: list[str]) -> int:
     return 0
 
 
+RUN_TEXT = (
+    "Fit each method per training group, reproduce from every test demonstration's start, run "
+    "the episodes on the simulated UR5e, write the report (python -m experiments.rail --help "
+    "says more)."
+)
+#: The job's subcommands; ``run`` is the default (``python -m experiments.rail --skill press``).
+COMMANDS = ("run", "download", "summary")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The job's command line: ``run`` (the default), ``download`` and ``summary``."""
     parser = argparse.ArgumentParser(
         prog="python -m experiments.rail",
         description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
+        epilog="run is the default command: python -m experiments.rail --skill press is "
+        "python -m experiments.rail run --skill press; 'run --help' lists its options.",
     )
+    commands = parser.add_subparsers(dest="command", metavar="{run,download,summary}")
+    add_run_arguments(
+        commands.add_parser(
+            "run",
+            help="fit, reproduce from every start, run the episodes on the UR5e, report",
+            description=RUN_TEXT,
+            formatter_class=HelpFormatter,
+        )
+    )
+    rail_data.add_download_arguments(
+        commands.add_parser(
+            "download",
+            help="fetch the RAIL demonstrations, verified by SHA-256, into the cache",
+            description="Fetch the RAIL demonstrations, verified by SHA-256, into a cache "
+            "directory (resumable).",
+            formatter_class=HelpFormatter,
+        )
+    )
+    summary = commands.add_parser(
+        "summary",
+        help="rebuild reports/rail/README.md: every method's success on every skill",
+        description=summarise.__doc__,
+        formatter_class=HelpFormatter,
+    )
+    summary.add_argument("--reports", type=Path, default=Path("reports/rail"),
+                         help="the folder of the per-skill runs")  # fmt: skip
+    return parser
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``run``."""
     parser.add_argument("--skill", required=True, choices=sorted(SKILLS))
     parser.add_argument(
         "--method",
@@ -383,12 +410,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--group",
         default="start",
         choices=(*GROUPINGS, "both"),
-        help="training groups: start (default, the paper's protocol): one model per object "
+        help="training groups: start (the paper's protocol): one model per object "
         "placement and start pose; placement: one model per placement over all three starts; "
         "both: the two side by side (WRITING: one model over all its demonstrations)",
     )
     parser.add_argument("--config", default="all",
-                        help="task configuration: 0, 1 or all (default)")  # fmt: skip
+                        help="task configuration (object placement): 0, 1 or all")  # fmt: skip
     parser.add_argument("--users", help="users to learn from, e.g. 1,2,3 (default: all)")
     parser.add_argument("--test-users", help="users whose start poses are reproduced "
                         "(default: the --users)")  # fmt: skip
@@ -398,7 +425,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--method all --group both with the default settings; else a folder "
                         "under runs/rail/ named after the options)")  # fmt: skip
     parser.add_argument("--record", type=Path, metavar="PATH.rrd", help="write a Rerun recording")
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="worker processes (capped at the number of episodes)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of the randomised methods (MCCB's mixture initialisation); "
                         "the simulation is deterministic")  # fmt: skip
@@ -408,7 +436,10 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"the first training group only, {SMOKE_EPISODES} of its demonstrations, short "
         "(for CI)",
     )
-    parser.add_argument("--mode", default="dynamic", choices=("dynamic", "kinematic"))
+    parser.add_argument("--mode", default="dynamic", choices=("dynamic", "kinematic"),
+                        help="dynamic: position servos and contact physics move the arm and "
+                        "the props; kinematic: the arm is placed on the IK solution, props do "
+                        "not move (fast tracking checks)")  # fmt: skip
     parser.add_argument("--orientation", default="down", choices=("down", "demo"),
                         help="tool orientation: straight down, or the demonstration's "
                         "(slerp of its raw end-effector quaternions)")  # fmt: skip
@@ -416,7 +447,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--force", action="store_true", help="rerun episodes already in results.csv (default: skip)"
     )
-    return parser
 
 
 def is_full_run(options: JobOptions) -> bool:
@@ -461,9 +491,11 @@ SEED_LIMIT = 2**32
 
 
 def parse_options(argv: list[str]) -> JobOptions:
-    """The job's options from its command line, every flag checked (output paths included)
-    before any work; a bad one exits with one line naming it (status 2)."""
-    parser = build_parser()
+    """The job's options from the arguments of ``run``, every flag checked (output paths
+    included) before any work; a bad one exits with one line naming it (status 2)."""
+    parser = argparse.ArgumentParser(prog="python -m experiments.rail run", description=RUN_TEXT,
+                                     formatter_class=HelpFormatter)  # fmt: skip
+    add_run_arguments(parser)
     args = parser.parse_args(argv)
     if args.jobs < 1:
         parser.error("--jobs must be >= 1")
@@ -518,11 +550,12 @@ def parse_options(argv: list[str]) -> JobOptions:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    if argv[:1] == ["download"]:
-        return rail_data.main_download(argv[1:])
-    if argv[:1] == ["summary"]:
-        return summarise(argv[1:])
-    options = parse_options(argv)
+    if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
+        argv = ["run", *argv]
+    if argv[0] in ("download", "summary", "-h", "--help"):
+        args = build_parser().parse_args(argv)
+        return rail_data.run_download(args) if args.command == "download" else summarise(args)
+    options = parse_options(argv[1:])
     try:
         if options.letter:
             from experiments.letters import run_letter

@@ -48,7 +48,8 @@ def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     jobs = ["--jobs", str(args.jobs)]
     force = ["--force"] * args.force
     data = ["--data-dir", str(args.data_dir)] if args.data_dir else []
-    python = [sys.executable, "-m"]
+    # -P: the installed package runs even from a source checkout (no cwd on sys.path).
+    python = [sys.executable, "-P", "-m"]
     steps = [
         ("rail", [*python, "experiments.rail", *a]) for a in rail_steps([*jobs, *data, *force])
     ]
@@ -104,7 +105,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--jobs must be >= 1")
     failed = []
     for _part, command in plan(args):
-        shown = shlex.join(["python", *command[1:]])
+        shown = shlex.join(["python", *command[2:]])
         print(f"== {shown}", flush=True)
         started = time.perf_counter()
         code = run_step(command)

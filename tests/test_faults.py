@@ -35,7 +35,6 @@ from experiments.results import ResultsTable
 
 DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _read_rows(path: Path) -> list[dict]:
@@ -163,7 +162,7 @@ def test_the_rebuild_command_runs_every_full_run_into_reports():
     from experiments import rebuild
 
     args = argparse.Namespace(jobs=2, force=False, data_dir=None, only=rebuild.PARTS)
-    commands = [command[2:] for _, command in rebuild.plan(args)]
+    commands = [command[3:] for _, command in rebuild.plan(args)]
     rail_runs = [c[1:] for c in commands if c[0] == "experiments.rail" and c[1] != "summary"]
     outs = sorted(str(rail.parse_options(argv).out) for argv in rail_runs)
     assert outs == [f"reports/rail/{name}" for name in sorted(
@@ -217,7 +216,8 @@ def _job_argv(out: Path) -> list[str]:
 def _start_job(out: Path) -> subprocess.Popen:
     argv = _job_argv(out)
     env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    return subprocess.Popen(argv, cwd=ROOT, env=env, stdout=subprocess.PIPE,
+    # From outside the checkout: the installed package runs, as for a user.
+    return subprocess.Popen(argv, cwd=out.parent, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)  # fmt: skip
 
 
@@ -316,7 +316,8 @@ def test_a_killed_worker_is_that_episodes_row_and_the_sweep_goes_on(tmp_path):
     crashed = [r for r in rows if r["crashed"] == "True"]
     assert len(crashed) == 1 and crashed[0]["reason"] == "crashed: worker killed by SIGKILL"
     # The rerun runs the crashed episode again, and only it.
-    rerun = subprocess.run(_job_argv(out), cwd=ROOT, capture_output=True, text=True, timeout=180)
+    rerun = subprocess.run(_job_argv(out), cwd=out.parent, capture_output=True, text=True,
+                           timeout=180)  # fmt: skip
     assert rerun.returncode == 0, rerun.stderr
     assert "1 episodes run" in rerun.stdout
     assert not any(r["crashed"] == "True" for r in _read_rows(out / "results.csv"))
@@ -345,7 +346,7 @@ def test_bad_output_seed_and_letter_are_one_line_errors_before_any_work(
     file.write_text("x")
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(rail, "plan_episodes", lambda *a: pytest.fail("fitting started"))
-    monkeypatch.setattr(rail, "resolve_or_download", lambda *a: pytest.fail("data loaded"))
+    monkeypatch.setattr(rail_data, "find_or_download", lambda *a: pytest.fail("data loaded"))
     flags = [f.format(file=file) for f in flags]
     skill = [] if "--skill" in flags else ["--skill", "press"]
     with pytest.raises(SystemExit) as info:

@@ -149,7 +149,7 @@ def test_bad_method_specs_are_one_line_errors_with_exit_code_2(text, words, caps
 
 def test_help_lists_the_method_names(capsys):
     with pytest.raises(SystemExit):
-        rail.main(["--help"])
+        rail.main(["run", "--help"])
     out = " ".join(capsys.readouterr().out.split())
     for name in ALL_METHODS:
         assert name in out.replace("- ", "-")

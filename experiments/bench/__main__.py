@@ -10,21 +10,40 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-BENCHMARKS = ("fit", "sim")
+import argparse  # noqa: E402
+
+#: The benchmarks and what each measures.
+BENCHMARKS = {
+    "fit": "fit, reproduce and fit + reproduce of every weighting on the LASA shapes, against "
+    "the dense formulation (reports/bench/fit.json)",
+    "sim": "the simulator's real-time factor on a RAIL press episode, per part of the control "
+    "step (reports/bench/sim.json)",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m experiments.bench",
+        description="Benchmarks, on one core and one BLAS thread (the targets are per core); "
+        "'python -m experiments.bench NAME --help' gives a benchmark's options.",
+    )
+    names = parser.add_subparsers(dest="benchmark", required=True, metavar="{fit,sim}")
+    for name, text in BENCHMARKS.items():
+        names.add_parser(name, help=text, add_help=False)
+    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if not argv or argv[0] not in BENCHMARKS:
-        print(f"usage: python -m experiments.bench {{{','.join(BENCHMARKS)}}} [options]")
-        return 2
+    # The benchmark's own options (its --help too) go to its own parser.
+    args, rest = build_parser().parse_known_args(argv[:1])
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    if argv[0] == "fit":
+    if args.benchmark == "fit":
         from experiments.bench import fit as bench
     else:
         from experiments.bench import sim as bench
-    return bench.main(argv[1:])
+    return bench.main([*rest, *argv[1:]])
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ class Measurement:
 
 def _pressing_demonstration(data_dir: Path | None, user: int, index: int):
     """(pos (T, 3) m, time (T,) s, obj (7,)) of one RAIL pressing demonstration."""
-    demos = rail_data.load_skill(rail_data.resolve_data_dir(data_dir), "PRESSING", users=[user])
+    demos = rail_data.load_skill(rail_data.find_or_download(data_dir), "PRESSING", users=[user])
     if not 0 <= index < len(demos):
         raise SystemExit(f"--index {index}: user {user} has {len(demos)} pressing demonstrations")
     demo = demos[index]

@@ -301,6 +301,21 @@ def resolve_data_dir(flag: str | Path | None) -> Path:
     return cache
 
 
+def find_or_download(flag: str | Path | None) -> Path:
+    """The data directory every command uses: :func:`resolve_data_dir`, and when no flag, no
+    variable and no complete download give one, a :func:`download` into the cache first (with
+    a progress bar). A flag or variable naming a directory without the data is an error, not a
+    download."""
+    try:
+        return resolve_data_dir(flag)
+    except RailDataNotFoundError:
+        if (flag is not None and str(flag) != "") or os.environ.get(ENV_VAR):
+            raise
+    logger.warning("no RAIL data given or cached: downloading it into %s (python -m "
+                   "experiments.rail download)", default_cache_dir())  # fmt: skip
+    return download()
+
+
 def _checked_data_dir(path: Path, origin: str) -> Path:
     if not path.exists():
         raise _not_found(f"{path} (from {origin}): no such directory", path)
@@ -665,15 +680,20 @@ def download(
     """
     target = Path(dest).expanduser() if dest is not None else default_cache_dir()
     listing = dict(RAIL_SHA256 if checksums is None else checksums)
+    created = [p for p in (target, *target.parents) if not p.exists()]
     try:
         target.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RailDownloadError(f"cannot create {target}: {exc.strerror or exc}", target) from None
     counts = {"present": 0, "fetched": 0, "resumed": 0}
-    with tqdm(total=len(listing), unit="file", desc="RAIL", disable=not progress) as bar:
-        for relpath, digest in listing.items():
-            counts[_fetch_one(target, base_url, relpath, digest, progress, timeout)] += 1
-            bar.update(1)
+    try:
+        with tqdm(total=len(listing), unit="file", desc="RAIL", disable=not progress) as bar:
+            for relpath, digest in listing.items():
+                counts[_fetch_one(target, base_url, relpath, digest, progress, timeout)] += 1
+                bar.update(1)
+    except BaseException:
+        _remove_empty_folders(target, created)
+        raise
     write_text_atomically(target / CHECKSUMS_FILE, format_sha256sums(listing))
     logger.info(
         "RAIL data in %s: %d fetched, %d resumed, %d already present",
@@ -769,6 +789,18 @@ def run_download(args: argparse.Namespace) -> int:
     hint = "" if args.dest is None else f"; pass --data-dir {path} or set {ENV_VAR}={path}"
     print(f"RAIL data ready in {path}{hint}")
     return 0
+
+
+def _remove_empty_folders(target: Path, created: Sequence[Path]) -> None:
+    """After a failed download: the folders under ``target`` left empty, then those of
+    ``created`` (made by this download, deepest first) that are empty; files are kept, since a
+    new run resumes from them."""
+    for folder in sorted((p for p in target.rglob("*") if p.is_dir()), reverse=True):
+        if not any(folder.iterdir()):
+            folder.rmdir()
+    for folder in created:
+        if folder.is_dir() and not any(folder.iterdir()):
+            folder.rmdir()
 
 
 def main_download(argv: Sequence[str] | None = None) -> int:
