@@ -709,3 +709,18 @@ def test_checksum_lists_are_checked(tmp_path):
     bad = tmp_path / "bad"
     bad.write_text("nonsense\n")
     assert rail.main_download(["--dest", str(tmp_path), "--checksums", str(bad)]) == 1
+
+
+def test_a_failed_download_leaves_no_empty_folders(server, checksums, tmp_path):
+    dest = tmp_path / "cache" / "mcelmap" / "rail"
+    missing = {**checksums, "PUSHING/9.mat": "0" * 64}  # the server has no such file
+    with pytest.raises(rail.RailDownloadError):
+        rail.download(dest, server.base_url, progress=False, checksums=missing)
+    # The files fetched before the failure stay for the next run; nothing empty is left.
+    kept = sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*"))
+    assert "cache/mcelmap/rail/PUSHING" not in kept
+    assert all(any(p.iterdir()) for p in tmp_path.rglob("*") if p.is_dir())
+    with pytest.raises(rail.RailDownloadError):
+        rail.download(tmp_path / "other", server.base_url, progress=False,
+                      checksums={"PUSHING/9.mat": "0" * 64})  # fmt: skip
+    assert not (tmp_path / "other").exists()
