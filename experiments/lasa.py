@@ -42,10 +42,8 @@ run from whichever of the parts exist.
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
-import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -59,10 +57,11 @@ from experiments.code_version import code_version
 from experiments.data import mccb_reference
 from experiments.data.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
 from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks
-from experiments.files import write_csv_atomically, write_text_atomically
+from experiments.files import write_csv_atomically
 from experiments.fit_summary import FIT_COLUMNS, fit_summary
 from experiments.lasa_report import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
 from experiments.outputs import OutputError, check_output_dir, run_folder
+from experiments.provenance import command_line, write_run_info
 from experiments.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, PathMethod, make_method
@@ -181,9 +180,6 @@ def method_settings(name: str) -> dict:
     return settings
 
 
-def _write_run_info(directory: Path, **info) -> None:
-    write_text_atomically(directory / "run.json", json.dumps(info, indent=1) + "\n")
-
 
 #: The columns that identify a row of a protocol's results.csv.
 KEY_COLUMNS = ("protocol", "shape", "method", "code_version")
@@ -283,7 +279,7 @@ def run_experiment(args: argparse.Namespace) -> int:
         print(
             f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} shapes kept in "
             f"{table.path}; the report was not rebuilt. Resume with:\n  "
-            + shlex.join(["python", "-m", "experiments.lasa", *args.argv, "--out", str(args.out)]),
+            + command_line("lasa", [*args.argv, "--out", str(args.out)]),
             file=sys.stderr,
         )
         return INTERRUPT_EXIT_STATUS
@@ -293,15 +289,16 @@ def run_experiment(args: argparse.Namespace) -> int:
     all_shapes = tuple(s for s in PAPER_SHAPES if any(r["shape"] == s for r in rows))
     all_methods = tuple(m for m in ALL_METHODS if any(r["method"] == m for r in rows))
     plot_protocol(rows, all_shapes, all_methods, folder, args.protocol)
-    _write_run_info(
+    write_run_info(
         folder,
+        "lasa",
+        args.argv,
         protocol=args.protocol,
         elapsed_seconds=round(elapsed, 1),
         jobs=args.jobs,
         shapes=list(all_shapes),
         methods=list(all_methods),
         ran=sum(len(t[1]) for t in tasks),
-        code_version=version,
         other_versions=len(table.rows) - len(rows),
         method_settings={m: method_settings(m) for m in all_methods},
     )
@@ -416,8 +413,9 @@ def run_mccb_check(argv: list[str]) -> int:
     elapsed = time.perf_counter() - started
     write_csv_atomically(folder / "results.csv", CHECK_COLUMNS, rows)
     plot_ratios(rows, folder / "ratios.png")
-    _write_run_info(folder, reference_dir=str(directory), seed=args.seed,
-                    elapsed_seconds=round(elapsed, 1), shapes=list(shapes))  # fmt: skip
+    write_run_info(folder, "lasa", ["mccb-check", *argv], reference_dir=str(directory),
+                   seed=args.seed, elapsed_seconds=round(elapsed, 1),
+                   shapes=list(shapes))  # fmt: skip
     readme = write_index(args.out)
     failures = sorted({(r["source"], r["shape"], r["error"]) for r in rows if r["error"]})
     for source, shape, error in failures:

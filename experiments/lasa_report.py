@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.ticker import FormatStrFormatter  # noqa: E402
 
 from experiments.data.lasa import load_shape  # noqa: E402
+from experiments.figures import method_colours  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
 from experiments.fit_summary import FIT_COLUMNS, format_number, format_triple  # noqa: E402
 
@@ -199,15 +200,15 @@ def plot_shapes(rows, shapes, methods, path: Path, protocol: str = "paper") -> N
     cols = min(5, len(shapes))
     n_rows = math.ceil(len(shapes) / cols)
     fig, axes = plt.subplots(n_rows, cols, figsize=(3.4 * cols, 3.2 * n_rows), squeeze=False)
-    colours = plt.get_cmap("tab10" if len(methods) <= 10 else "tab20")
+    colours = method_colours(methods)
     for ax, shape in zip(axes.ravel(), shapes, strict=False):
         demos = load_shape(shape)
         for k, demo in enumerate(demos):
             own = protocol == "per-demo" and k == 0
             ax.plot(*demo.T, color="0.35" if own else "0.8", lw=1.6 if own else 1)
-        for k, method in enumerate(methods):
+        for method in methods:
             if (shape, method) in paths:
-                ax.plot(*paths[shape, method].T, color=colours(k), lw=1.2, label=method)
+                ax.plot(*paths[shape, method].T, color=colours[method], lw=1.2, label=method)
         ax.set_title(shape, fontsize=9)
         ax.set_aspect("equal")
         ax.set_xlabel("x (mm)", fontsize=7)
@@ -457,8 +458,9 @@ def protocol_section(folder: Path, protocol: str) -> tuple[str, list[dict], dict
     )
     text = f"""## Protocol `{protocol}`
 
-`python -m experiments.lasa{flag}` → `{protocol}/` ({len(shapes)} shapes, {len(methods)} methods,
-{run}): {PROTOCOL_TEXT[protocol]}. Jerk is of each reproduction alone (uniform in time over a
+`{info.get("command", f"python -m experiments.lasa{flag}")}` → `{protocol}/` ({len(shapes)}
+shapes, {len(methods)} methods, {run}; provenance in `{protocol}/run.json`):
+{PROTOCOL_TEXT[protocol]}. Jerk is of each reproduction alone (uniform in time over a
 duration of 1), averaged over the reproductions. Lower is better everywhere. Per-shape values:
 [`{protocol}/results.csv`]({protocol}/results.csv).
 

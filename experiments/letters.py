@@ -20,7 +20,6 @@ duration of 1 (the LASA experiment's convention); plus the pen-on-board fraction
 from __future__ import annotations
 
 import logging
-import shlex
 import sys
 import time
 
@@ -47,6 +46,7 @@ from experiments.episodes import (  # noqa: E402
 from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
 from experiments.outputs import free_path  # noqa: E402
+from experiments.provenance import command_line, write_run_info  # noqa: E402
 from experiments.results import ResultsTable  # noqa: E402
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample  # noqa: E402
@@ -204,7 +204,9 @@ def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome
                  f"{_number(r['ink_jerk']):.3g}", f"{1e3 * _number(r['tracking_rms']):.2f}",
                  "; ".join(t for t in (r["reason"], r["invalid_reason"]) if t)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
-    command = shlex.join(["python", "-m", "experiments.rail", *options.argv])
+    command = command_line("rail", options.argv)
+    write_run_info(out, "rail", options.argv, letter=options.letter,
+                   methods=[r["method"] for r in rows])  # fmt: skip
     write_text_atomically(
         out / "README.md",
         f"# {options.letter} on the whiteboard\n\nRebuilt by `{command}`. The LASA "

@@ -53,7 +53,6 @@ import argparse
 import dataclasses
 import logging
 import os
-import shlex
 import sys
 import time
 from collections.abc import Sequence
@@ -84,6 +83,7 @@ from experiments.outputs import (
     free_path,
     run_folder,
 )
+from experiments.provenance import command_line, write_run_info
 from experiments.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, make_method
@@ -261,7 +261,7 @@ def resume_command(options: JobOptions) -> str:
     argv = list(options.argv)
     if "--out" not in argv and not any(a.startswith("--out=") for a in argv):
         argv += ["--out", str(options.out)]
-    return shlex.join(["python", "-m", "experiments.rail", *argv])
+    return command_line("rail", argv)
 
 
 def run_job(options: JobOptions) -> int:
@@ -330,6 +330,10 @@ def run_job(options: JobOptions) -> int:
     outcomes = [load_outcome(r, plot_data_path(options.out, table.key(r))) for r in current]
     write_report(options, outcomes, fits, elapsed, ran=len(todo),
                  other_versions=len(table.rows) - len(current))  # fmt: skip
+    write_run_info(options.out, "rail", options.argv, elapsed_seconds=round(elapsed, 1),
+                   jobs=options.jobs, episodes=len(outcomes), ran=len(todo),
+                   other_versions=len(table.rows) - len(current),
+                   recording=str(recorder.path) if recorder else None)  # fmt: skip
     print(summary_table(outcomes))
     print(f"{len(todo)} episodes run in {elapsed:.1f} s, {len(specs) - len(todo)} already done; "
           f"wrote {options.out}/" + (f" and {recorder.path}" if recorder else ""))  # fmt: skip

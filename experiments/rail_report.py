@@ -6,7 +6,7 @@ import csv
 import dataclasses
 import inspect
 import json
-import shlex
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 
@@ -19,11 +19,12 @@ import numpy as np  # noqa: E402
 from experiments.episodes import EpisodeOutcome  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
 from experiments.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
+from experiments.provenance import command_line  # noqa: E402
 from experiments.rail import ALL_STARTS, POOLED_START_SKILLS  # noqa: E402
 from experiments.rail import GROUPINGS as JOB_GROUPINGS  # noqa: E402
 
 SKILL_SIGNALS = {
-    "press": ("button_travel", "button travel (mm)", 1e3),
+    "press": ("button_travel", "cap travel (mm)", 1e3),
     "push": ("block_pos", "block displacement (mm)", 1e3),
     "reach": ("target_distance", "distance to target (mm)", 1e3),
     "write": ("pen_compression", "pen compression (mm)", 1e3),
@@ -170,6 +171,14 @@ def summary_table(outcomes: list[EpisodeOutcome]) -> str:
 PANEL_COLUMNS = 4
 
 
+def _figure_title(fig, title: str, bottom: float = 0.0) -> None:
+    """A title wrapped to the figure's width, and the panels laid out below it."""
+    width_chars = max(30, int(fig.get_figwidth() * 11))
+    lines = textwrap.wrap(title, width_chars)
+    fig.suptitle("\n".join(lines), fontsize=9)
+    fig.tight_layout(rect=(0, bottom, 1, 1))  # tight_layout leaves room for the suptitle
+
+
 def _panel_grid(n_panels: int, size: tuple[float, float], projection: str | None = None):
     """A figure with ``n_panels`` axes in rows of :data:`PANEL_COLUMNS` (unused ones hidden)."""
     cols = min(PANEL_COLUMNS, n_panels)
@@ -202,40 +211,60 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
             if "tip" in outcome.series:
                 ax.plot(*outcome.series["tip"].T, color="tab:red", lw=0.6, ls=":")
         ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
+        ax.set_xlabel("x (m)", fontsize=7)
+        ax.set_ylabel("y (m)", fontsize=7)
+        ax.set_zlabel("z (m)", fontsize=7)
         ax.tick_params(labelsize=6)
     handles = [
         plt.Line2D([], [], color="0.8", label="demonstrations (learned)"),
         plt.Line2D([], [], color="tab:blue", label="reproduction (planned)"),
         plt.Line2D([], [], color="tab:red", ls=":", label="tool tip (executed)"),
     ]
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
+    _figure_title(fig, "Learned demonstrations, planned reproductions and the executed tool-tip "
+                  "path (robot base frame)", bottom=0.05)  # fmt: skip
     fig.legend(handles=handles, loc="lower center", ncol=3)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
 
 def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path, fits=None) -> None:
-    """One panel per (grouping, method, configuration): the task signal of every episode."""
+    """One panel per (grouping, method, configuration): the task signal of every episode
+    (press: the travel of each cap, the first solid and the second dashed, with the press
+    threshold)."""
+    from envs.props import ButtonParams
+
     key, label, scale = SKILL_SIGNALS[skill]
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 3.0))
     for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
-        for outcome in members:
+        for k, outcome in enumerate(members):
             series = outcome.series
             if key not in series:
                 continue
+            colour = f"C{k % 10}"
             values = np.asarray(series[key])
             if skill == "push":  # displacement of the block from where it started
                 values = np.linalg.norm(values - values[0], axis=1)
-            elif skill == "press":
-                values = values.max(axis=1) if values.ndim == 2 else values
-            ax.plot(series["time"], scale * values, lw=0.8)
+            if skill == "press" and values.ndim == 2:
+                for cap, style in zip(range(values.shape[1]), ("-", "--"), strict=False):
+                    ax.plot(series["time"], scale * values[:, cap], lw=0.8, ls=style, color=colour)
+            else:
+                ax.plot(series["time"], scale * values, lw=0.8, color=colour)
+        if skill == "press":
+            ax.axhline(scale * ButtonParams().press_threshold, color="k", lw=0.6, ls=":")
         ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.set_xlabel("time (s)", fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    fig.tight_layout()
+    titles = {
+        "press": "Cap travel per episode (one colour per episode): first cap solid, second "
+        "dashed; dotted: the press threshold",
+        "push": "Block displacement from its start, per episode",
+        "reach": "Tool-tip distance to the target centre, per episode",
+        "write": "Pen spring compression, per episode",
+    }
+    _figure_title(fig, titles[skill])
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -267,8 +296,10 @@ def plot_success(outcomes: list[EpisodeOutcome], path: Path) -> None:
         ax.set_title(GROUP_TITLES.get(grouping, grouping) or "success", fontsize=9)
         ax.grid(axis="y", alpha=0.3)
         ax.legend(fontsize=8)
-    axes[0][0].set_ylabel("success rate")
-    fig.tight_layout()
+    axes[0][0].set_ylabel("success rate (fraction of episodes)")
+    for ax in axes[0]:
+        ax.set_xlabel("method")
+    _figure_title(fig, "Successful episodes per method and object placement (configuration)")
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
@@ -279,7 +310,8 @@ def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
     fig, axes = _panel_grid(len(groups), (4.0, 4.0))
     for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
         for outcome in members:
-            ax.plot(*outcome.demonstration[:, :2].T, color="0.8", lw=0.8)
+            if len(outcome.demonstration):
+                ax.plot(*outcome.demonstration[:, :2].T, color="0.8", lw=0.8)
             ink = outcome.series.get("ink")
             if ink is not None and len(ink):
                 ax.plot(*np.asarray(ink)[:, :2].T, ".", color="tab:red", ms=0.8)
@@ -288,7 +320,12 @@ def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
         ax.set_xlabel("x (m)", fontsize=8)
         ax.set_ylabel("y (m)", fontsize=8)
         ax.tick_params(labelsize=7)
-    fig.tight_layout()
+    handles = [
+        plt.Line2D([], [], color="0.8", label="test demonstration"),
+        plt.Line2D([], [], color="tab:red", marker=".", ls="none", label="ink (pen on board)"),
+    ]
+    _figure_title(fig, "Ink traces on the board (seen from above)", bottom=0.05)
+    fig.legend(handles=handles, loc="lower center", ncol=2)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -399,6 +436,57 @@ def _invalid_text(row: dict) -> str:
     return f"invalid: {row['invalid_reason']}" if row.get("invalid_reason") else ""
 
 
+def success_definition(skill: str) -> str:
+    """What the task's success flag means for ``skill``, with the scene's own thresholds."""
+    from envs.props import BlockParams, ButtonParams
+    from envs.tasks import ReachTask
+
+    press_mm = 1e3 * ButtonParams().press_threshold
+    goal_mm = 1e3 * BlockParams().goal_radius
+    reach_mm = 1e3 * inspect.signature(ReachTask).parameters["radius"].default
+    return {
+        "press": f"both caps pressed (a press: the cap travels at least {press_mm:g} mm), the "
+        "first press of each in the demonstrated (panel) order",
+        "push": f"the block's centre ends within {goal_mm:g} mm (horizontally) of the goal's "
+        "centre, the block moved only by the tool (less than 2 mm of travel while the rod "
+        "had not touched it for 50 ms) and it ends tilted less than 0.2 rad",
+        "reach": f"the tool tip comes within {reach_mm:g} mm of the target's centre",
+        "write": "the pen's nib touches the board during at least 90% of the motion",
+    }[skill]
+
+
+def terms_text(skill: str) -> str:
+    """The report's definitions: what each column means, with units."""
+    extra = {
+        "press": "- `presses (mean)`: press onsets per episode over both caps (a count).",
+        "push": "- `goal distance (mm)`: the block centre's final horizontal distance to the "
+        "goal centre.",
+        "reach": "- `closest approach (mm)`: the smallest tool tip - target centre distance.",
+        "write": "- `pen on board`: the fraction of the motion with the nib on the board (no "
+        "unit).",
+    }[skill]
+    return f"""- **success**: the episode ran to its end (not `stopped`), it is valid, it made no
+  unwanted contact, and the task succeeded:
+  {success_definition(skill)}.
+- **valid**: the arm followed the planned path: no IK failure (every IK solve's reference tip
+  within 1 mm of its target), no joint within 1° of its limit, no MuJoCo warning, tool-tip
+  tracking error at most 30 mm (`envs.episode.validity`). `invalid` counts the episodes that
+  ran to their end but were not valid.
+- **stopped**: the episode ended early (the start pose could not be reached, the arm could not
+  follow the path by more than 20 mm, or the simulation became unstable); `Failures` below
+  gives each reason.
+- **crashed**: the episode's worker process failed (an exception or a killed process); such an
+  episode is rerun when the command is rerun.
+- **unwanted contacts**: contact intervals of the arm or tool with the table, with a prop it
+  should not touch, or with itself (a count over the episodes).
+- `tracking RMS (mm)`, `tracking max (mm)`: the executed tool tip against its target along the
+  path, RMS and maximum over the tracked steps, mean over the episodes.
+{extra}
+- `results.csv`: lengths in m, forces in N, times in s, angles in rad; `fit_seconds` is the
+  fit of the episode's model, `episode_seconds` the wall time of the episode, `sim_time` the
+  simulated time."""
+
+
 def write_report(
     options,
     outcomes: list[EpisodeOutcome],
@@ -444,7 +532,7 @@ def write_report(
         if failures
         else "None."
     )
-    command = shlex.join(["python", "-m", "experiments.rail", *options.argv])
+    command = command_line("rail", options.argv)
     earlier = (
         f", {len(outcomes) - ran} of them from earlier runs of the same code in this folder"
         if ran < len(outcomes)
@@ -478,24 +566,25 @@ def write_report(
     text = (
         f"""# RAIL {options.skill}
 
-Rebuilt by `{command}` ({len(outcomes)} episodes{earlier}; {ran} run in {elapsed:.0f} s wall
-time, {options.jobs} processes, {options.mode} simulation).{kept}{unplotted}
+Rebuilt by `{command}`: {len(outcomes)} episodes{earlier}; {ran} run in {elapsed:.0f} s
+wall time, {options.jobs} processes, {options.mode} simulation; provenance (versions, machine,
+date) in `run.json`.{kept}{unplotted}
 
 Each method is fitted per training group to the demonstrations of the training users; each
 episode reproduces one test demonstration from its start to its end (the paper's constraints),
-tracked on the simulated UR5e in the scene built
-from that demonstration's object pose. Per-episode rows (lengths in m, forces in N, times in s)
-are in `results.csv`; its `group` and `start_group` columns say which model (grouping, start
-pose or `all`) reproduced each episode, `method` the method's spec and `params` its parameters.
-A success needs a valid episode: the arm followed the planned path (no IK failure, no
-joint-limit hit, no MuJoCo warning, tracking error at most 30 mm: `envs.episode.validity`);
-`invalid` counts the completed episodes that were not, `stopped` those that ended early,
-`crashed` those whose worker failed (rerun on resume).
+tracked on the simulated UR5e in the scene built from that demonstration's object pose.
+Per-episode rows are in `results.csv`; its `group` and `start_group` columns say which model
+(grouping, start pose or `all`) reproduced each episode, `method` the method's spec and
+`params` its parameters.
 
 Training groups:
 
 {_grouping_text(options, fits)}
 {record}
+## Terms
+
+{terms_text(options.skill)}
+
 ## Success
 
 Successful episodes per method, the groupings side by side.
@@ -515,6 +604,8 @@ Successful episodes per method, the groupings side by side.
 {markdown_table(fit_rows)}
 
 ## Failures
+
+Episodes that stopped, crashed or were invalid, with the reason.
 
 {failure_text}
 
