@@ -27,8 +27,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from experiments.bench.report import write_readme
 from experiments.data.lasa import PAPER_SHAPES, load_shape, paper_constraints
 from experiments.files import write_text_atomically
+from experiments.provenance import provenance
 from mcelmap import MCElmap, reference
 from mcelmap.demonstrations import resample
 
@@ -219,6 +221,7 @@ def main(argv: list[str] | None = None) -> int:
         "weightings": shapes_result,
         "growth": growth,
     }
+    report["provenance"] = provenance("bench", ["fit", *(argv or [])])
     write_text_atomically(args.out, json.dumps(report, indent=2))
-    print(f"\nwrote {args.out}")
+    print(f"\nwrote {args.out} and {write_readme(args.out.parent)}")
     return 0

@@ -26,8 +26,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from envs import EpisodeConfig, run_episode
+from experiments.bench.report import write_readme
 from experiments.data import rail as rail_data
 from experiments.files import write_text_atomically
+from experiments.provenance import provenance
 
 TARGET_RTF = 10.0
 
@@ -166,6 +168,7 @@ def main(argv: list[str] | None = None) -> int:
             for m in rows
         ],
     }
+    report["provenance"] = provenance("bench", ["sim", *(argv or [])])
     write_text_atomically(args.out, json.dumps(report, indent=2))
-    print(f"\nwrote {args.out}")
+    print(f"\nwrote {args.out} and {write_readme(args.out.parent)}")
     return 0

@@ -1,0 +1,100 @@
+"""``reports/bench/README.md``: the benchmarks' figures in words, rebuilt by each benchmark.
+
+Built from whichever of ``fit.json`` and ``sim.json`` lie in the folder, so running one
+benchmark keeps the other's section.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from experiments.files import write_text_atomically
+
+
+def _ms(seconds: float | None) -> str:
+    return "" if seconds is None else f"{1e3 * seconds:.2f}"
+
+
+def _fit_section(report: dict) -> str:
+    lines = [
+        "## `python -m experiments.bench fit`",
+        "",
+        f"`{report.get('provenance', {}).get('command', 'python -m experiments.bench fit')}`: "
+        "every weighting fitted to "
+        f"each of {len(report['shapes'])} LASA shapes (7 demonstrations of 1000 samples, "
+        f"{report['n_nodes']} nodes, at most {report['max_iter']} EM iterations), then one "
+        "reproduction from the paper's constraints; the minimum of the repeats per shape, then "
+        "the median over the shapes, on one core. `target` is the issue's limit on fit + "
+        "reproduce; `dense` is the same fit by the dense reference formulation "
+        "(`mcelmap.reference`).",
+        "",
+        "| weighting | fit (ms) | reproduce (ms) | fit + reproduce (ms) | target (ms) | met | "
+        "dense fit (ms) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, entry in report["weightings"].items():
+        total = entry["fit_reproduce_seconds"]["median"]
+        target = report["targets_seconds"].get(name)
+        met = "" if target is None else ("yes" if total <= target else "no")
+        dense = entry.get("dense_seconds", {}).get("median")
+        lines.append(
+            f"| {name} | {_ms(entry['fit_seconds']['median'])} | "
+            f"{_ms(entry['reproduce_seconds']['median'])} | {_ms(total)} | {_ms(target)} | "
+            f"{met} | {_ms(dense)} |"
+        )
+    growth = report.get("growth")
+    if growth:
+        slopes = ", ".join(f"{k}: {growth[f'slope_{k}']:.2f}" for k in ("N", "T", "M"))
+        lines += ["", f"Growth of the `{growth['weighting']}` fit time (log-log slope against "
+                  f"the number of demonstrations N, samples per demonstration T and nodes M): "
+                  f"{slopes}."]  # fmt: skip
+    return "\n".join(lines)
+
+
+def _sim_section(report: dict) -> str:
+    episode = report["episode"]
+    lines = [
+        "## `python -m experiments.bench sim`",
+        "",
+        f"`{report.get('provenance', {}).get('command', 'python -m experiments.bench sim')}`: "
+        "one RAIL "
+        f"{episode['skill']} episode (user {episode['user']}, demonstration {episode['index']}, "
+        f"{episode['mode']} mode) on one core. Real-time factor = simulated time / wall time "
+        f"(target {report['target_rtf']:g}); per-step costs in microseconds.",
+        "",
+        "| IK period (steps) | IK rate (Hz) | real-time factor (loop) | (episode) | IK per solve "
+        "(us) | physics per step (us) | monitors per step (us) | tracking RMS (mm) | success |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for row in report["rows"]:
+        default = " (default)" if row["ik_period"] == report["default_ik_period"] else ""
+        lines.append(
+            f"| {row['ik_period']}{default} | {row['ik_rate_hz']:g} | {row['rtf_loop']:.1f} | "
+            f"{row['rtf_episode']:.1f} | {1e6 * row['ik_per_solve_s']:.0f} | "
+            f"{1e6 * row['physics_per_step_s']:.0f} | {1e6 * row['monitors_per_step_s']:.0f} | "
+            f"{1e3 * row['tracking_rms_m']:.2f} | {row['success']} |"
+        )
+    return "\n".join(lines)
+
+
+def write_readme(folder: Path) -> Path:
+    """Write ``folder/README.md`` from the benchmark JSON files in ``folder``."""
+    sections = []
+    for name, section in (("fit.json", _fit_section), ("sim.json", _sim_section)):
+        path = folder / name
+        if path.exists():
+            report = json.loads(path.read_text())
+            machine = report.get("machine", {})
+            sections.append(section(report) + f"\n\nMachine: {machine}; full figures in "
+                            f"[`{name}`]({name}).")  # fmt: skip
+    text = (
+        "# Benchmarks\n\nRebuilt by `python -m experiments.bench fit` and `... sim` (each "
+        "rewrites its JSON and this file). Timings are per core (one core, one BLAS thread), "
+        "the best of a few repeats, so that a shared machine's noise stays out.\n\n"
+        + "\n\n".join(sections)
+        + "\n"
+    )
+    readme = folder / "README.md"
+    write_text_atomically(readme, text)
+    return readme
