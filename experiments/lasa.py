@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from experiments.cli import parse_names
+from experiments.cli import HelpFormatter, parse_names
 from experiments.code_version import code_version
 from experiments.data import mccb_reference
 from experiments.data.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
@@ -375,6 +375,7 @@ def mccb_check_shape(reference: mccb_reference.ShapeReference, seed: int = 0) ->
 def run_mccb_check(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.lasa mccb-check",
+        formatter_class=HelpFormatter,
         description="Our MCCB against the LASA numbers MCCB's authors published, in their "
         "protocol (each preprocessed demonstration reproduced from its own ends).",
     )
@@ -432,6 +433,7 @@ def run_mccb_check(argv: list[str]) -> int:
 def run_report(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.lasa report",
+        formatter_class=HelpFormatter,
         description="Rebuild OUT/README.md from OUT/{paper,per-demo,mccb-check}/results.csv.",
     )
     parser.add_argument("--out", type=Path, default=Path("reports/lasa"))
@@ -454,7 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.lasa",
         description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     parser.add_argument(
         "--protocol",

@@ -14,6 +14,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from experiments.cli import HelpFormatter
 from experiments.data.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.metrics import frechet  # noqa: E402
@@ -29,9 +30,13 @@ METHODS = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--shape", default="NShape", choices=PAPER_SHAPES)
-    parser.add_argument("--out", type=Path, default=Path("reports/quickstart.png"))
+    parser = argparse.ArgumentParser(prog="python -m experiments.quickstart",
+                                     description=__doc__.splitlines()[0],
+                                     formatter_class=HelpFormatter)  # fmt: skip
+    parser.add_argument("--shape", default="NShape", choices=PAPER_SHAPES, metavar="SHAPE",
+                        help="the LASA shape")  # fmt: skip
+    parser.add_argument("--out", type=Path, default=Path("reports/quickstart.png"),
+                        help="the figure")  # fmt: skip
     args = parser.parse_args(argv)
 
     demos = load_shape(args.shape)

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 
+from experiments.cli import HelpFormatter
 from experiments.data import rail as rail_data
 from experiments.executor import INTERRUPT_EXIT_STATUS
 
@@ -87,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.rebuild",
         description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     rail_data.add_data_dir_argument(parser)
     parser.add_argument("--jobs", type=int, default=2, help="processes per job (default 2)")
