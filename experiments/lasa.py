@@ -283,6 +283,9 @@ def run_experiment(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return INTERRUPT_EXIT_STATUS
+    if args.drop_other_versions:
+        dropped = table.drop_other_versions(version)
+        log.warning("dropped %d rows of other code versions from %s", dropped, table.path)
     table.save(row_order)
     elapsed = time.perf_counter() - started
     rows = sorted((r for r in table.rows if r["code_version"] == version), key=row_order)
@@ -479,6 +482,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--force", action="store_true", help="rerun results already in results.csv (default: skip)"
     )
+    parser.add_argument("--drop-other-versions", action="store_true",
+                        help="after the run, remove from results.csv the rows of other code "
+                        "versions (kept otherwise)")  # fmt: skip
     return parser
 
 

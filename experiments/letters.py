@@ -147,6 +147,8 @@ def run_letter(options) -> int:
         print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "
               f"kept in {table.path}", file=sys.stderr)  # fmt: skip
         return INTERRUPT_EXIT_STATUS
+    if options.drop_other_versions:
+        table.drop_other_versions(code_version())
     table.save()
     if options.record is not None and recordings:
         from experiments.recording import RunRecorder

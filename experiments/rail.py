@@ -123,6 +123,7 @@ class JobOptions:
     methods_given: bool = True
     groupings: tuple[str, ...] = ("start",)
     force: bool = False
+    drop_other_versions: bool = False
     #: The command-line arguments, for the resume command and the report.
     argv: tuple[str, ...] = ()
 
@@ -320,6 +321,9 @@ def run_job(options: JobOptions) -> int:
     finally:
         if recorder is not None:
             recorder.close()
+    if options.drop_other_versions:
+        dropped = table.drop_other_versions(code_version())
+        log.warning("dropped %d rows of other code versions from %s", dropped, table.path)
     table.save(result_order)
     elapsed = time.perf_counter() - started
     from experiments.rail_report import summary_table, write_report
@@ -451,6 +455,9 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--force", action="store_true", help="rerun episodes already in results.csv (default: skip)"
     )
+    parser.add_argument("--drop-other-versions", action="store_true",
+                        help="after the run, remove from results.csv the rows of other code "
+                        "versions (kept otherwise)")  # fmt: skip
 
 
 def is_full_run(options: JobOptions) -> bool:
@@ -539,6 +546,7 @@ def parse_options(argv: list[str]) -> JobOptions:
         orientation=args.orientation,
         letter=args.letter,
         force=args.force,
+        drop_other_versions=args.drop_other_versions,
         argv=tuple(argv),
     )
     options = dataclasses.replace(options, out=args.out or default_out(options))

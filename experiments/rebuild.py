@@ -47,7 +47,8 @@ def rail_steps(common: list[str]) -> list[list[str]]:
 def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     """(part, command) for every step of the parts asked for."""
     jobs = ["--jobs", str(args.jobs)]
-    force = ["--force"] * args.force
+    # A rebuild makes reports/ the current code's: rows of older code are dropped (git has them).
+    force = ["--force"] * args.force + ["--drop-other-versions"]
     data = ["--data-dir", str(args.data_dir)] if args.data_dir else []
     # -P: the installed package runs even from a source checkout (no cwd on sys.path).
     python = [sys.executable, "-P", "-m"]

@@ -121,6 +121,14 @@ class ResultsTable:
             self._handle.flush()
         return cells
 
+    def drop_other_versions(self, version: str, column: str = "code_version") -> int:
+        """Remove the rows whose ``column`` is not ``version`` (asked for explicitly, e.g. by
+        ``--drop-other-versions`` after a full rerun); how many were removed."""
+        stale = [key for key, row in self._rows.items() if row.get(column, "") != version]
+        for key in stale:
+            del self._rows[key]
+        return len(stale)
+
     def save(self, order: Callable[[dict[str, str]], object] | None = None) -> None:
         """Rewrite the file atomically: one row per key, sorted by ``order``."""
         rows: Iterable[dict[str, str]] = self._rows.values()

@@ -115,6 +115,15 @@ def test_a_run_with_other_settings_keeps_the_rows_it_did_not_make(tmp_path):
     assert "cartesian [seed=0]" in readme and "cartesian [seed=1]" in readme
 
 
+def test_rows_of_other_code_are_dropped_only_when_asked(tmp_path):
+    path = tmp_path / "results.csv"
+    table = ResultsTable(path, ("k", "code_version"), ("k", "code_version"))
+    for version in ("old", "new"):
+        table.add({"k": "a", "code_version": version})
+    assert table.drop_other_versions("new") == 1
+    assert [r["code_version"] for r in table.rows] == ["new"]
+
+
 # ------------------------------------------------------------------ 2. partial runs
 
 
@@ -169,7 +178,14 @@ def test_the_rebuild_command_runs_every_full_run_into_reports():
         ["press", "push", "reach", "write", "press_new_users", "push_new_users", "write_RShape"]
     )]  # fmt: skip
     assert ["experiments.rail", "summary"] in commands
-    assert ["experiments.lasa", "--protocol", "per-demo", "--jobs", "2"] in commands
+    assert [
+        "experiments.lasa",
+        "--protocol",
+        "per-demo",
+        "--jobs",
+        "2",
+        "--drop-other-versions",
+    ] in commands
 
 
 def test_lasa_partial_runs_write_to_a_run_folder():
