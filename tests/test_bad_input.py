@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from synthetic import random_demos
 
 from mcelmap import (
     ConfigurationError,
@@ -11,7 +12,6 @@ from mcelmap import (
     MCElmap,
     MCElmapError,
 )
-from tests.conftest import random_demos
 
 GOOD = random_demos(np.random.default_rng(0), n_demos=2, length=50, dims=2)
 

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 from scipy.spatial.distance import cdist
+from synthetic import random_demos
 
 from experiments.data.lasa import paper_constraints
 from mcelmap import (
@@ -38,7 +39,6 @@ from mcelmap.baselines.lte import LTE
 from mcelmap.baselines.mccb import MCCB, mccb_operators
 from mcelmap.demonstrations import resample
 from mcelmap.operators import laplacian_matrix
-from tests.conftest import random_demos
 
 N_NODES = 100
 TOL = 1e-9

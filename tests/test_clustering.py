@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synthetic import random_demos
 
 from mcelmap.clustering import NodeAssignment, cluster_statistics, nearest_nodes
 from mcelmap.demonstrations import stack_demonstrations
-from tests.conftest import random_demos
 
 
 def exhaustive(points, nodes):

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from synthetic import random_demos
 
 from mcelmap import (
     BallConstraint,
@@ -10,7 +11,6 @@ from mcelmap import (
     MCElmap,
     WorkspaceBounds,
 )
-from tests.conftest import random_demos
 
 
 @pytest.fixture(scope="module")

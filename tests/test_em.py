@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from synthetic import random_demos
 
 from experiments.data.lasa import paper_constraints
 from mcelmap import Constraint, IterationRecord, MCElmap, NotFittedError, reference
@@ -9,7 +10,6 @@ from mcelmap.clustering import nearest_nodes
 from mcelmap.demonstrations import resample
 from mcelmap.tuning import minimize_on_simplex, simplex_grid
 from mcelmap.validation import SingleDemonstrationWarning
-from tests.conftest import random_demos
 
 
 def test_fit_api_and_fitted_state(lasa):

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from synthetic import random_demos
 
 from experiments.data.lasa import paper_constraints
 from mcelmap import Constraint, reference
@@ -10,7 +11,6 @@ from mcelmap.constraints import compile_constraints
 from mcelmap.demonstrations import resample, stack_demonstrations
 from mcelmap.energies import energies
 from mcelmap.problem import ClusteredProblem, EqualitySolver, NodeOperators
-from tests.conftest import random_demos
 
 
 def fast_mstep(demos, nodes, weights, stretch, bend, constraints):

@@ -3,9 +3,9 @@
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from synthetic import random_demos
 
 from mcelmap import BallConstraint, Constraint, MCElmap, WorkspaceBounds
-from tests.conftest import random_demos
 
 
 @st.composite

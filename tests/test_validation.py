@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from synthetic import random_demos
 
 from mcelmap import Constraint, MCElmap
 from mcelmap import reference as dense
@@ -18,7 +19,6 @@ from mcelmap.validation import (
     solve_pinned_ends,
     validated_search,
 )
-from tests.conftest import random_demos
 
 N_NODES = 12
 
