@@ -1,8 +1,9 @@
 """Simulated UR5e and the RAIL scenes (MuJoCo 4.0, dm_control composer, mink 1.3).
 
 Independent of ``mcelmap`` and ``experiments``: any method that produces a Cartesian
-tool-tip path can drive it.  Rendering is never used; ``MUJOCO_GL`` defaults to ``egl``
-so that importing dm_control does not look for a display.  Units: m, s, rad, N;
+tool-tip path can drive it.  ``MUJOCO_GL`` defaults to ``egl`` so that importing
+dm_control does not look for a display, and offscreen rendering (:mod:`envs.render`, for
+videos; never needed to run or score an episode) works headless.  Units: m, s, rad, N;
 quaternions are (x, y, z, w) everywhere in this API (RAIL's order); positions are in
 the robot base frame, which is the world frame.
 
@@ -63,6 +64,11 @@ Task summaries (:mod:`envs.tasks`), each with ``success``:
     Every geom: ``name``, ``body`` / ``body_id`` (index into the body poses), ``type``,
     ``size``, ``rgba``, ``pos`` / ``quat`` in its body, ``collides``.  A geom's world pose
     is its body's pose composed with its local pose.
+``FrameRenderer(on_frame, fps=30, width=640, height=360, camera=SCENE_CAMERA)``
+    A ``recorder`` for ``run_episode`` that renders the scene offscreen every ``1/fps`` s of
+    simulated time and hands each frame (height, width, 3) uint8 to ``on_frame(time,
+    pixels)``; ``camera_eye(SCENE_CAMERA)`` is its camera's position and look-at point
+    (:mod:`envs.render`).
 ``make_task(skill, obj_pose) / compile_task(task) -> (MjModel, MjData)``
     The scenes themselves (:mod:`envs.tasks`, entities in :mod:`envs.props`,
     :mod:`envs.robot`, :mod:`envs.tools`).
@@ -72,7 +78,8 @@ pen), :mod:`envs.props` (table, button panel, block, target, whiteboard; the des
 of every placement and parameter, measured on the data), :mod:`envs.tasks` (scenes and
 scores), :mod:`envs.tracker` (mink IK and the start), :mod:`envs.trajectory` (time
 parametrisation), :mod:`envs.events` (event log, contact classes), :mod:`envs.episode`
-(the loop), :mod:`envs.geometry` (scene description).
+(the loop), :mod:`envs.geometry` (scene description), :mod:`envs.render` (offscreen
+frames).
 """
 
 import os
@@ -90,6 +97,7 @@ from envs.episode import (  # noqa: E402
 )
 from envs.events import Event  # noqa: E402
 from envs.geometry import GeomDescription, scene_geometry  # noqa: E402
+from envs.render import SCENE_CAMERA, FrameRenderer, camera_eye  # noqa: E402
 from envs.tasks import (  # noqa: E402
     ButtonScore,
     PressSummary,
@@ -103,11 +111,13 @@ from envs.tracker import StartResult, TrackerConfig  # noqa: E402
 from envs.trajectory import Trajectory, resample_quaternions, time_parametrize  # noqa: E402
 
 __all__ = [
+    "SCENE_CAMERA",
     "TOOL_DOWN_XYZW",
     "ButtonScore",
     "EpisodeConfig",
     "EpisodeResult",
     "Event",
+    "FrameRenderer",
     "GeomDescription",
     "PressSummary",
     "PushSummary",
@@ -118,6 +128,7 @@ __all__ = [
     "TrackerConfig",
     "Trajectory",
     "WriteSummary",
+    "camera_eye",
     "compile_task",
     "make_task",
     "resample_quaternions",
