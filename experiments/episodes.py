@@ -26,8 +26,11 @@ from experiments.recording import EpisodeRecording, SceneGeom
 
 log = logging.getLogger(__name__)
 
-#: Rate of the recorded time series (the control loop runs at 500 Hz).
-RECORD_RATE_HZ = 50.0
+#: Rate of the time series kept for the report's figures (the control loop runs at 500 Hz).
+REPORT_RATE_HZ = 50.0
+#: Rate of the recorded steps of a Rerun recording (frame k: the first control step at or
+#: after k / RECORD_RATE_HZ s; the last step is recorded too).
+RECORD_RATE_HZ = 30.0
 GEOM_KINDS = {"box", "capsule", "cylinder", "sphere", "ellipsoid", "plane"}
 _ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
 JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
@@ -262,7 +265,9 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
         return EpisodeOutcome(row, None, {}, spec.path, spec.demonstration)
     keep = _subsample(result.series.time)
     series = _report_series(spec.skill, result, keep)
-    recording = _recording(spec, result, keep) if spec.record else None
+    recording = None
+    if spec.record:
+        recording = _recording(spec, result, record_steps(result.series.time, RECORD_RATE_HZ))
     return EpisodeOutcome(row, recording, series, spec.path, spec.demonstration)
 
 
@@ -274,10 +279,10 @@ def crash_row(spec: EpisodeSpec, reason: str) -> dict:
 
 
 def _subsample(times: np.ndarray) -> np.ndarray:
-    """Indices of the steps kept at :data:`RECORD_RATE_HZ` (the last one always kept)."""
+    """Indices of the steps kept at :data:`REPORT_RATE_HZ` (the last one always kept)."""
     if len(times) < 2:
         return np.arange(len(times))
-    step = max(1, int(round(1.0 / (RECORD_RATE_HZ * float(np.median(np.diff(times)))))))
+    step = max(1, int(round(1.0 / (REPORT_RATE_HZ * float(np.median(np.diff(times)))))))
     keep = np.arange(0, len(times), step)
     return keep if keep[-1] == len(times) - 1 else np.append(keep, len(times) - 1)
 
@@ -290,6 +295,54 @@ def _report_series(skill: str, result: envs.EpisodeResult, keep: np.ndarray) -> 
     if skill == "write" and result.task is not None:
         out["ink"] = np.asarray(result.task.trace)
     return out
+
+
+def record_steps(times: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Indices of the steps recorded at ``rate_hz``: for each k, the first step at or after
+    ``times[0] + k / rate_hz`` (to within 1 us), then the last step if it is not one of them."""
+    if len(times) == 0:
+        return np.arange(0)
+    frames = int(np.floor((times[-1] - times[0] + 1e-6) * rate_hz)) + 1
+    grid = times[0] + np.arange(frames) / rate_hz
+    keep = np.unique(np.searchsorted(times, grid - 1e-6))
+    keep = keep[keep < len(times)]
+    return keep if keep[-1] == len(times) - 1 else np.append(keep, len(times) - 1)
+
+
+#: Task series equal to ``contact_force_n`` (the tool's normal force on the task targets,
+#: here one target): not recorded twice.
+DUPLICATE_SERIES = frozenset({"block_force", "pen_force"})
+#: Task series with one column per button cap (PRESSING), recorded as one signal each with a
+#: series per cap; ``button_force`` is the press contact force split by cap (its sum is
+#: ``contact_force``), recorded as ``contact_force_n``.
+PER_CAP_SERIES = {"button_travel": "button_travel_m", "button_force": "contact_force_n"}
+
+#: Event kind (or ``kind:`` prefix) -> what its magnitude is, its unit, and the factor from
+#: the event's SI magnitude (:class:`envs.events.EventLog`) to that unit.
+EVENT_MAGNITUDES = {
+    "contact_start": ("force", "N", 1.0),
+    "contact_end": ("peak force", "N", 1.0),
+    "press_onset": ("travel", "mm", 1e3),
+    "press_release": ("travel", "mm", 1e3),
+    "target_enter": ("distance", "mm", 1e3),
+    "target_exit": ("distance", "mm", 1e3),
+    "pen_down": ("force", "N", 1.0),
+    "pen_up": ("force", "N", 1.0),
+    "joint_limit": ("angle", "rad", 1.0),
+    "ik_cannot_follow": ("reference tip error", "mm", 1e3),
+}
+
+
+def event_text(event: envs.Event) -> str:
+    """``"<bodies>: <what> <value> <unit>"``, e.g. ``"ur5e/presser/rod / buttons/cap_0: peak
+    force 50.51 N"``; an event whose kind has no magnitude (``unstable``) gives its bodies."""
+    bodies = " / ".join(event.bodies)
+    described = EVENT_MAGNITUDES.get(event.kind.split(":")[0])
+    if described is None:
+        return bodies
+    what, unit, scale = described
+    value = f"{what} {event.magnitude * scale:.4g} {unit}"
+    return f"{bodies}: {value}" if bodies else value
 
 
 def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) -> EpisodeRecording:
@@ -308,20 +361,22 @@ def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) 
         for i, g in enumerate(result.geometry or ())
         if g.type in GEOM_KINDS
     )
-    signals = {
-        "tip_error_m": np.linalg.norm(series.tip[keep] - series.target[keep], axis=1),
-        "contact_force_n": np.asarray(series.contact_force)[keep],
-    }
+    # Only the bodies something is drawn on: a frame without geoms needs no pose.
+    drawn = {g.body for g in geoms}
+    bodies = [i for i, name in enumerate(series.body_names) if name in drawn]
+    signals = {"tip_error_m": np.linalg.norm(series.tip[keep] - series.target[keep], axis=1)}
+    signal_series = {}
+    if "button_force" not in series.task:
+        signals["contact_force_n"] = np.asarray(series.contact_force)[keep]
     for name, values in series.task.items():
         values = np.asarray(values)[keep]
-        unit = "n" if "force" in name else "m"
-        if values.ndim == 1:
-            signals[f"{name}_{unit}"] = values
-        elif name in ("button_travel", "button_force"):
-            for k in range(values.shape[1]):
-                signals[f"{name}_{k}_{unit}"] = values[:, k]
+        if name in PER_CAP_SERIES:
+            signals[PER_CAP_SERIES[name]] = values
+            signal_series[PER_CAP_SERIES[name]] = tuple(f"cap_{k}" for k in range(values.shape[1]))
+        elif values.ndim == 1 and name not in DUPLICATE_SERIES:
+            signals[f"{name}_{'n' if 'force' in name else 'm'}"] = values
     events = tuple(
-        (float(e.time), str(e.kind), f"{' / '.join(e.bodies)} {e.magnitude:.4g}".strip())
+        (float(e.time), str(e.kind), event_text(e))
         for e in result.events
         if times[0] <= e.time <= times[-1]
     )
@@ -329,9 +384,9 @@ def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) 
         path=spec.entity_path,
         times=times,
         geoms=geoms,
-        body_names=tuple(series.body_names),
-        body_pos=series.body_pos[keep],
-        body_quat=series.body_quat[keep],
+        body_names=tuple(series.body_names[i] for i in bodies),
+        body_pos=series.body_pos[keep][:, bodies],
+        body_quat=series.body_quat[keep][:, bodies],
         demonstrations=(spec.demonstration,),
         reproduction=spec.path,
         target=series.target[keep],
@@ -340,4 +395,6 @@ def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) 
         joints=series.q[keep],
         signals=signals,
         events=events,
+        signal_series=signal_series,
+        eye=np.array(envs.camera_eye(envs.SCENE_CAMERA)),
     )

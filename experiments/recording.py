@@ -6,28 +6,49 @@ writes it to a Rerun recording file, with a default blueprint saved into the sam
     with RunRecorder("reports/press.rrd") as recorder:
         recorder.log_episode(EpisodeRecording(path="press/config_0/mc-elmap/user_1/demo_0", ...))
 
-Entity layout, one subtree per episode under its ``path``, timeline ``sim_time`` (a duration
-timeline, seconds of simulation time):
+Entity layout, one subtree per episode under its ``path``. Per-step data is on two timelines:
+``sim_time`` (a duration timeline, seconds of simulation time) and ``frame`` (a sequence
+timeline, the index of the recorded step: 0, 1, ... ``S - 1``).
 
 | entity | archetype | when |
 |---|---|---|
 | ``<path>`` (and ``/``) | ViewCoordinates, right-handed z-up like MuJoCo | static |
-| ``<path>/scene/<body>`` | Transform3D (world pose of the body) | every step |
-| ``<path>/scene/<body>/<geom>`` | Boxes3D / Capsules3D / Cylinders3D / Ellipsoids3D | static |
-| ``<path>/demonstrations`` | LineStrips3D, one strip per demonstration | static |
-| ``<path>/reproduction`` | LineStrips3D, the planned path | static |
-| ``<path>/tip_trace`` | LineStrips3D, the whole executed tool-tip path | static |
-| ``<path>/tip``, ``<path>/target`` | Points3D, actual and commanded tool tip | every step |
-| ``<path>/joints/<joint>`` | Scalars, rad | every step |
-| ``<path>/signals/<signal>`` | Scalars, in the signal's own unit | every step |
-| ``<path>/events`` | TextLog, ``"<kind>: <text>"`` | at each event's time |
-| ``<path>/event_markers`` | Points3D at the tool tip, labelled by kind | at each event's time |
+| ``<path>/scene/static`` | the geoms of the bodies that never move (1), world frame | static |
+| ``<path>/scene/moving`` | the geoms of the moving bodies (1): sizes, colours, names | static |
+| ``<path>/scene/moving`` | their world poses | per step (2) |
+| ``<path>/demonstrations`` | LineStrips3D, one strip per demonstration (3) | static |
+| ``<path>/reproduction`` | LineStrips3D, the planned path (3) | static |
+| ``<path>/tip_trace`` | LineStrips3D, the whole executed tool-tip path (3) | static |
+| ``<path>/tip`` | Points3D: actual tool tip ("tip"), commanded one ("target") | per step (2) |
+| ``<path>/joints`` | Scalars, one series per joint (named), rad | per step (4) |
+| ``<path>/signals/<signal>`` | Scalars in the signal's unit, one series per column | per step (4) |
+| ``<path>/events`` | TextLog ``"<kind>: <text>"``, Points3D marker at the tool tip | each event |
+| ``<path>/video`` | AssetVideo (MP4) and VideoFrameReference | static; each frame |
 
-Body, geom, joint and signal names are made into single entity-path parts by
-:func:`entity_part` (``"ur5e/shoulder_link"`` becomes ``"ur5e.shoulder_link"``), so every body
-is a direct child of ``scene`` and its transform is a world pose, not composed with another
-body's. A geom attached to the MuJoCo world body (``"world"``) that is not in ``body_names`` is
-placed in the world frame.
+(1) One instance per geom, in the order of ``EpisodeRecording.geoms``, of Boxes3D (boxes and
+planes), Ellipsoids3D (spheres, ellipsoids), Cylinders3D, Capsules3D (geom names are not
+recorded: a label column costs 9 kB an episode). A body is static when
+its pose never leaves :data:`STATIC_TOLERANCE` of its first (the world, the table, the robot's
+base, a prop that is not touched); a geom attached to the MuJoCo world body (``"world"``)
+that is not in ``body_names`` is static, in the world frame. (2) At the steps where something
+has moved more than :data:`POSE_TOLERANCE` (3 mm) since it was last logged
+(:func:`hold_steps`): the viewer holds the last pose, so what it shows is always within
+that of the truth. (3) Simplified to within :data:`PATH_TOLERANCE` (0.5 mm) of every point
+(:func:`simplify_path`). (4) At the steps that keep the plot's straight lines within
+:data:`SIGNAL_TOLERANCE` (0.1 %) of the series' range of every step's value
+(:func:`line_steps`).
+
+Joint and signal names must stay distinct as entity-path parts (:func:`entity_part`:
+``"a/b"`` becomes ``"a.b"``, leading and trailing ``/`` are dropped).
+
+Why this layout, measured on RAIL episodes (see the ``--record`` notes in the README): Rerun
+stores a 16-byte row id per row and its footer (the manifest ``RrdReader.store()`` needs) a
+few hundred bytes per chunk and column, so a recording's size is in rows and in
+(entity, component) pairs more than in values. One entity per body and per geom, a transform
+per body per step and a scalar entity per joint made a press episode 540 kB; this one is
+about 120 kB of data (plus about 50 kB for its tab of the blueprint). Positions and
+quaternions are float32, as Rerun stores them; scalars are float64 in Rerun, rounded to
+float32 here (far below any tolerance above).
 
 Reading a file back (rerun-sdk 0.41; ``rerun.dataframe`` no longer exists)::
 
@@ -37,7 +58,7 @@ Reading a file back (rerun-sdk 0.41; ``rerun.dataframe`` no longer exists)::
     reader.recordings(), reader.blueprints()         # StoreEntry lists
     chunks = reader.store().stream().to_chunks()     # first recording store
     chunk.entity_path, chunk.num_rows, chunk.is_static, chunk.timeline_names
-    batch = chunk.to_record_batch()                  # pyarrow; columns "sim_time",
+    batch = chunk.to_record_batch()                  # pyarrow; columns "sim_time", "frame",
     batch.column("Scalars:scalars").flatten()        # "Scalars:scalars", "Points3D:positions", ...
 
 File writing: the stream is saved to ``<path>.part`` and renamed to ``<path>`` by
@@ -56,7 +77,7 @@ import re
 import time
 import uuid
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import Self
@@ -69,7 +90,29 @@ from rerun.error_utils import catch_and_log_exceptions
 log = logging.getLogger(__name__)
 
 TIMELINE = "sim_time"
-"""Name of the duration timeline every per-step entity is logged on."""
+"""Name of the duration timeline every per-step entity is logged on (s of simulation time)."""
+
+FRAME_TIMELINE = "frame"
+"""Name of the sequence timeline beside :data:`TIMELINE`: the index of the recorded step."""
+
+STATIC_TOLERANCE = 1e-6
+"""A body whose position (m) and orientation (per unit-quaternion component) never leave this
+distance of their first value is static: its geoms are logged once."""
+
+POSE_TOLERANCE = 3e-3
+"""The moving geoms, the tip and the target are logged again once one of them has moved more
+than this from its last logged pose: 3 mm, and 3e-3 per component of a unit quaternion (about
+0.3 degrees); two pixels of a 3D view of the whole scene 1000 pixels wide. What the viewer
+shows between two logged steps (it holds the last) is within it of the truth."""
+
+PATH_TOLERANCE = 5e-4
+"""m: the demonstrations, the reproduction and the tip trace are drawn with the points that
+keep each within this of every one of its points (the lines are 1 to 2.5 mm thick)."""
+
+SIGNAL_TOLERANCE = 1e-3
+"""The joint angles and each signal are logged at the steps that keep the plot's lines within
+this fraction of the series' range over the episode (the largest of its columns') of the value
+at every step (:func:`line_steps`): a third of a pixel in a plot 300 pixels high."""
 
 WORLD_BODY = "world"
 """MuJoCo's world body: geoms attached to it may be given without a pose in ``body_names``."""
@@ -81,12 +124,19 @@ PART_SUFFIX = ".part"
 INFINITE_PLANE_HALF_EXTENT_M = 2.0
 """Half-extent drawn for a MuJoCo plane of size 0 (infinite in MuJoCo, not drawable)."""
 
+MAX_EPISODE_TABS = 8
+"""The default blueprint has a tab for each of the first this many episodes (a tab costs
+about 50 kB of the file); the "compare" tab lists every episode."""
+
 SIGNAL_VIEWS = (
     ("tip_error_m", "tip error (m)"),
     ("button_travel_m", "button travel (m)"),
     ("contact_force_n", "contact force (N)"),
 )
 """Signals that get a time-series view of their own; any other signal goes to "other signals"."""
+
+TIP_LABELS = ("tip", "target")
+"""The instances of the ``tip`` entity: the actual tool tip, the commanded one."""
 
 _SAFE_PART = re.compile(r"[A-Za-z0-9_.\-]+")
 _UNSAFE_CHAR = re.compile(r"[^A-Za-z0-9_.\-]")
@@ -115,7 +165,8 @@ class SceneGeom:
         body: name of the body the geom is attached to, e.g. ``"ur5e/shoulder_link"``,
             ``"table"`` or ``"button/cap"``; must be in ``EpisodeRecording.body_names`` unless
             it is ``"world"``.
-        name: geom name (may be empty: the geom's index is used instead).
+        name: geom name (may be empty; not recorded: geoms are instances of ``scene/static``
+            or ``scene/moving``, in the order given).
         kind: ``"box" | "capsule" | "cylinder" | "sphere" | "ellipsoid" | "plane"``.
         size: (3,) m, MuJoCo's geom size convention: half-sizes for a box and an ellipsoid;
             radius and half-length for a capsule or cylinder (along its local z axis); radius
@@ -136,6 +187,20 @@ class SceneGeom:
 
 
 @dataclass(frozen=True)
+class EpisodeVideo:
+    """An MP4 of the episode, to be embedded in the recording (:class:`rr.AssetVideo`).
+
+    Attributes:
+        path: the MP4 file (read when the episode is logged).
+        frame_times: (F,) s, the simulation time each frame shows, strictly increasing; F is
+            the number of frames in the file.
+    """
+
+    path: Path | str
+    frame_times: np.ndarray
+
+
+@dataclass(frozen=True)
 class EpisodeRecording:
     """Everything recorded of one simulated episode, as plain arrays.
 
@@ -145,7 +210,7 @@ class EpisodeRecording:
         path: entity subtree of this episode, e.g. ``"press/config_0/mc-elmap/user_1/demo_0"``;
             parts of letters, digits, ``_``, ``-`` and ``.``, separated by ``/``.
         times: (S,) s, simulation time of each recorded step, strictly increasing (at ns
-            resolution, the timeline's).
+            resolution, the timeline's). Step i is frame i on the ``frame`` timeline.
         geoms: the scene's primitive geoms.
         body_names: (B,) names of the bodies whose poses are recorded.
         body_pos: (S, B, 3) m, world positions of the bodies.
@@ -156,9 +221,16 @@ class EpisodeRecording:
         tip: (S, 3) m, actual tool-tip position.
         joint_names: (J,) joint names (6 for the UR5e).
         joints: (S, J) rad, joint angles.
-        signals: name -> (S,) time series, e.g. ``"tip_error_m"``, ``"button_travel_m"``,
-            ``"contact_force_n"``; the name's suffix should give the unit.
-        events: (time s, kind, text) each, e.g. ``(1.23, "press_onset", "travel 4.1 mm")``.
+        signals: name -> (S,) or (S, K) time series, e.g. ``"tip_error_m"``,
+            ``"button_travel_m"`` (one column per button), ``"contact_force_n"``; the name's
+            suffix should give the unit.
+        events: (time s, kind, text) each, e.g. ``(1.23, "press_onset", "travel 4.1 mm")``;
+            the text should give the unit of any number in it.
+        signal_series: name -> (K,) names of the columns of a 2-D signal (default: their
+            indices), e.g. ``{"button_travel_m": ("cap_0", "cap_1")}``.
+        eye: optional (2, 3) m, the 3D view's initial camera position and the point it
+            looks at (world frame, z up); default: Rerun's own framing.
+        video: optional MP4 of the episode, embedded in the recording.
     """
 
     path: str
@@ -175,6 +247,9 @@ class EpisodeRecording:
     joints: np.ndarray
     signals: Mapping[str, np.ndarray]
     events: tuple[tuple[float, str, str], ...]
+    signal_series: Mapping[str, Sequence[str]] = field(default_factory=dict)
+    eye: np.ndarray | None = None
+    video: EpisodeVideo | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -184,11 +259,12 @@ class EpisodeRecording:
 def entity_part(name: str) -> str:
     """A name made into one entity-path part: ``/`` becomes ``.``, other unsafe characters ``_``.
 
-    Raises ValueError for an empty name.
+    Leading and trailing ``/`` are dropped first (dm_control names an attached model's frame
+    ``"ur5e/"``: its part is ``"ur5e"``). Raises ValueError for an empty name.
     """
-    if not name:
-        raise ValueError("empty name")
-    part = _UNSAFE_CHAR.sub("_", name.replace("/", "."))
+    if not name or not name.strip("/"):
+        raise ValueError(f"empty name {name!r}")
+    part = _UNSAFE_CHAR.sub("_", name.strip("/").replace("/", "."))
     # "." and ".." would read as path navigation to a human, even if Rerun accepts them.
     return f"_{part}" if set(part) == {"."} else part
 
@@ -259,37 +335,56 @@ def _unit_quaternions(quat: np.ndarray, field: str) -> np.ndarray:
     return quat / norm
 
 
-def _time_ns(times: object) -> np.ndarray:
-    """(S,) s -> (S,) int64 ns, rounded; checked finite, non-empty and strictly increasing.
+def _strictly_increasing_ns(seconds: np.ndarray, field: str) -> np.ndarray:
+    """(N,) s -> (N,) int64 ns, rounded; checked strictly increasing at ns resolution.
 
     Rounding here, not in ``rr.TimeColumn``: it truncates ``seconds * 1e9``, which turns
     1.025 s into 1024999999 ns.
     """
-    seconds = _float_array(times, "times", (None,))
-    if len(seconds) == 0:
-        raise ValueError("times: no steps")
     nanos = np.round(seconds * 1e9).astype(np.int64)
     steps = np.flatnonzero(np.diff(nanos) <= 0)
     if len(steps):
         i = int(steps[0]) + 1
         raise ValueError(
-            f"times: not strictly increasing at index {i} "
+            f"{field}: not strictly increasing at index {i} "
             f"({seconds[i - 1]!r} s then {seconds[i]!r} s, at ns resolution)"
         )
     return nanos
 
 
+def _time_ns(times: object) -> np.ndarray:
+    """(S,) s -> (S,) int64 ns; checked finite, non-empty and strictly increasing."""
+    seconds = _float_array(times, "times", (None,))
+    if len(seconds) == 0:
+        raise ValueError("times: no steps")
+    return _strictly_increasing_ns(seconds, "times")
+
+
 @dataclass(frozen=True)
 class _Geom:
-    """A validated geom: entity parts, rerun-ready size, colour and pose in its body frame."""
+    """A validated geom: its body's entity part, rerun-ready size, colour and pose in its body
+    frame."""
 
     body_part: str
-    part: str
     kind: str
     size: np.ndarray  # (3,) m
     rgba: np.ndarray  # (4,) uint8
     pos: np.ndarray  # (3,) m
     quat: np.ndarray  # (4,) unit, x, y, z, w
+
+
+@dataclass(frozen=True)
+class _Signal:
+    """A validated signal: (S, K) values and the K series names (None: one unnamed series)."""
+
+    values: np.ndarray
+    names: tuple[str, ...] | None
+
+
+@dataclass(frozen=True)
+class _Video:
+    path: Path
+    frame_ns: np.ndarray  # (F,) int64
 
 
 @dataclass(frozen=True)
@@ -306,18 +401,19 @@ class _Episode:
     reproduction: np.ndarray  # (M, 3) m
     target: np.ndarray  # (S, 3) m
     tip: np.ndarray  # (S, 3) m
-    joint_parts: tuple[str, ...]  # (J,)
+    joint_names: tuple[str, ...]  # (J,)
     joints: np.ndarray  # (S, J) rad
-    signals: dict[str, np.ndarray]  # entity part -> (S,)
+    signals: dict[str, _Signal]  # entity part -> signal
     event_ns: np.ndarray  # (E,) int64
     event_kinds: tuple[str, ...]  # (E,)
     event_texts: tuple[str, ...]  # (E,)
+    eye: np.ndarray | None  # (2, 3) m
+    video: _Video | None
 
 
 def _check_geoms(geoms: Sequence[SceneGeom], body_names: Sequence[str]) -> tuple[_Geom, ...]:
     known = set(body_names) | {WORLD_BODY}
     checked: list[_Geom] = []
-    taken: set[tuple[str, str]] = set()
     for index, geom in enumerate(geoms):
         field = f"geoms[{index}]"
         if not isinstance(geom, SceneGeom):
@@ -337,13 +433,8 @@ def _check_geoms(geoms: Sequence[SceneGeom], body_names: Sequence[str]) -> tuple
             raise ValueError(f"{field}.rgba: {rgba.tolist()} not in [0, 1]")
         pos = _float_array(geom.pos, f"{field}.pos", (3,))
         quat = _unit_quaternions(_float_array(geom.quat, f"{field}.quat", (4,)), f"{field}.quat")
-        body_part = entity_part(geom.body)
-        part = entity_part(geom.name) if geom.name else f"geom_{index}"
-        if (body_part, part) in taken:  # MuJoCo allows duplicate names across bodies only
-            part = f"{part}_{index}"
-        taken.add((body_part, part))
         color = np.round(rgba * 255).astype(np.uint8)
-        checked.append(_Geom(body_part, part, geom.kind, size, color, pos, quat))
+        checked.append(_Geom(entity_part(geom.body), geom.kind, size, color, pos, quat))
     return tuple(checked)
 
 
@@ -365,6 +456,49 @@ def _check_events(events: Sequence[tuple[float, str, str]]) -> tuple[np.ndarray,
         kinds.append(kind)
         texts.append(text)
     return np.asarray(nanos, dtype=np.int64), kinds, texts
+
+
+def _check_signals(signals: object, series: object, steps: int) -> dict[str, _Signal]:
+    if not isinstance(signals, Mapping):
+        raise ValueError(f"signals: expected a mapping, got {type(signals).__name__}")
+    if not isinstance(series, Mapping):
+        raise ValueError(f"signal_series: expected a mapping, got {type(series).__name__}")
+    unknown = sorted(set(series) - set(signals))
+    if unknown:
+        raise ValueError(f"signal_series: {unknown[0]!r} is not a signal")
+    names = list(signals)
+    checked: dict[str, _Signal] = {}
+    for name, part in zip(names, _unique_parts(names, "signals"), strict=True):
+        field = f"signals[{name!r}]"
+        raw = np.asarray(signals[name])
+        shape = (steps,) if raw.ndim < 2 else (steps, None)
+        values = _float_array(raw, field, shape).reshape(steps, -1)
+        labels = series.get(name)
+        if labels is not None:
+            labels = tuple(labels)
+            if len(labels) != values.shape[1] or not all(
+                isinstance(label, str) and label for label in labels
+            ):
+                raise ValueError(
+                    f"signal_series[{name!r}]: expected {values.shape[1]} non-empty names, "
+                    f"got {labels!r}"
+                )
+        checked[part] = _Signal(values, labels)
+    return checked
+
+
+def _check_video(video: object) -> _Video | None:
+    if video is None:
+        return None
+    if not isinstance(video, EpisodeVideo):
+        raise ValueError(f"video: expected an EpisodeVideo, got {type(video).__name__}")
+    path = Path(video.path)
+    if not path.is_file():
+        raise ValueError(f"video.path: {path} is not a file")
+    seconds = _float_array(video.frame_times, "video.frame_times", (None,))
+    if len(seconds) == 0:
+        raise ValueError("video.frame_times: no frames")
+    return _Video(path, _strictly_increasing_ns(seconds, "video.frame_times"))
 
 
 def check_episode(episode: EpisodeRecording) -> _Episode:
@@ -394,12 +528,12 @@ def check_episode(episode: EpisodeRecording) -> _Episode:
     reproduction = _float_array(episode.reproduction, "reproduction", (None, 3))
     if len(reproduction) < 2:
         raise ValueError(f"reproduction: {len(reproduction)} points, a line needs 2")
-    joint_parts = _unique_parts(tuple(episode.joint_names), "joint_names")
-    if not isinstance(episode.signals, Mapping):
-        raise ValueError(f"signals: expected a mapping, got {type(episode.signals).__name__}")
-    signal_names = list(episode.signals)
-    signal_parts = _unique_parts(signal_names, "signals")
+    joint_names = tuple(episode.joint_names)
+    _unique_parts(joint_names, "joint_names")
     event_ns, event_kinds, event_texts = _check_events(tuple(episode.events))
+    eye = None if episode.eye is None else _float_array(episode.eye, "eye", (2, 3))
+    if eye is not None and np.linalg.norm(eye[0] - eye[1]) < 1e-6:
+        raise ValueError("eye: the camera position is the point it looks at")
     return _Episode(
         path=path,
         time_ns=time_ns,
@@ -411,15 +545,14 @@ def check_episode(episode: EpisodeRecording) -> _Episode:
         reproduction=reproduction,
         target=_float_array(episode.target, "target", (steps, 3)),
         tip=_float_array(episode.tip, "tip", (steps, 3)),
-        joint_parts=tuple(joint_parts),
-        joints=_float_array(episode.joints, "joints", (steps, len(joint_parts))),
-        signals={
-            part: _float_array(episode.signals[name], f"signals[{name!r}]", (steps,))
-            for name, part in zip(signal_names, signal_parts, strict=True)
-        },
+        joint_names=joint_names,
+        joints=_float_array(episode.joints, "joints", (steps, len(joint_names))),
+        signals=_check_signals(episode.signals, episode.signal_series, steps),
         event_ns=event_ns,
         event_kinds=tuple(event_kinds),
         event_texts=tuple(event_texts),
+        eye=eye,
+        video=_check_video(episode.video),
     )
 
 
@@ -427,75 +560,283 @@ def check_episode(episode: EpisodeRecording) -> _Episode:
 # Logging
 
 
+def hold_steps(values: np.ndarray, tolerance: float) -> np.ndarray:
+    """The steps of ``values`` (S, ...) to log for a reader that holds each logged value until
+    the next (Rerun's latest-at: transforms, points), so that what it shows at every step is
+    within ``tolerance`` (in every component) of the value there.
+
+    Step 0 and the last step are kept, and every step whose value is more than ``tolerance``
+    from the last kept one.
+    """
+    flat = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
+    steps = len(flat)
+    if steps <= 2:
+        return np.arange(steps)
+    keep = [0]
+    start = 1
+    while start < steps:
+        far = _first_far(flat, flat[keep[-1]], start, tolerance)
+        if far is None:
+            break
+        keep.append(far)
+        start = far + 1
+    if keep[-1] != steps - 1:
+        keep.append(steps - 1)
+    return np.asarray(keep)
+
+
+def _first_far(flat: np.ndarray, ref: np.ndarray, start: int, tolerance: float) -> int | None:
+    """The first row of ``flat`` from ``start`` on more than ``tolerance`` from ``ref``."""
+    window = 32
+    while start < len(flat):
+        stop = min(start + window, len(flat))
+        far = np.flatnonzero(np.any(np.abs(flat[start:stop] - ref) > tolerance, axis=1))
+        if len(far):
+            return start + int(far[0])
+        start, window = stop, 2 * window
+    return None
+
+
+def signal_tolerance(values: np.ndarray) -> float:
+    """:data:`SIGNAL_TOLERANCE` times the range of ``values`` (S, K) over all its columns."""
+    return SIGNAL_TOLERANCE * float(np.max(values) - np.min(values)) if values.size else 0.0
+
+
+def line_steps(times: np.ndarray, values: np.ndarray, tolerance: np.ndarray | float) -> np.ndarray:
+    """The steps of ``values`` (S, K) at ``times`` (S,) to log for a reader that draws straight
+    lines between the logged points (a plot), so that every step's value is within
+    ``tolerance`` ((K,) or a scalar) of the line drawn through it.
+
+    Greedy: from each kept step, the next kept one is the last step such that the line to it
+    passes within ``tolerance`` of every step in between (the line's slope stays inside the
+    corridor the steps in between allow, as in swinging-door compression); the first and last
+    steps are kept.
+    """
+    flat = np.asarray(values, dtype=np.float64).reshape(len(values), -1)
+    times = np.asarray(times, dtype=np.float64)
+    steps = len(flat)
+    if steps <= 2:
+        return np.arange(steps)
+    tolerance = np.broadcast_to(np.asarray(tolerance, dtype=np.float64), flat.shape[1:])
+    keep = [0]
+    anchor = 0
+    lower = np.full(flat.shape[1], -np.inf)
+    upper = np.full(flat.shape[1], np.inf)
+    for end in range(anchor + 1, steps):
+        span = times[end] - times[anchor]
+        slope = (flat[end] - flat[anchor]) / span
+        if np.any(slope < lower) or np.any(slope > upper):
+            # The line to ``end`` misses a step in between: the last end that worked is kept,
+            # and the corridor restarts from it with the steps after it.
+            anchor = end - 1
+            keep.append(anchor)
+            span = times[end] - times[anchor]
+            lower = np.full(flat.shape[1], -np.inf)
+            upper = np.full(flat.shape[1], np.inf)
+        # ``end`` is now a step in between for the lines to later steps.
+        lower = np.maximum(lower, (flat[end] - tolerance - flat[anchor]) / span)
+        upper = np.minimum(upper, (flat[end] + tolerance - flat[anchor]) / span)
+    if keep[-1] != steps - 1:
+        keep.append(steps - 1)
+    return np.asarray(keep)
+
+
+def _clock(episode: _Episode, steps: np.ndarray) -> list[rr.TimeColumn]:
+    """The ``sim_time`` and ``frame`` columns of the recorded steps ``steps``."""
+    return [
+        rr.TimeColumn(TIMELINE, duration=episode.time_ns[steps].astype("timedelta64[ns]")),
+        rr.TimeColumn(FRAME_TIMELINE, sequence=steps),
+    ]
+
+
 def _rotate(quat: np.ndarray, vector: np.ndarray) -> np.ndarray:
-    """``vector`` (3,) rotated by the unit quaternion ``quat`` (x, y, z, w)."""
-    axis, w = quat[:3], quat[3]
+    """``vector`` (..., 3) rotated by the unit quaternions ``quat`` (..., 4), (x, y, z, w)."""
+    axis, w = quat[..., :3], quat[..., 3:]
     twice_cross = 2.0 * np.cross(axis, vector)
     return vector + w * twice_cross + np.cross(axis, twice_cross)
 
 
-def geom_archetype(geom: _Geom) -> rr.AsComponents:
-    """The Rerun primitive drawing ``geom`` in its body frame.
+def _compose(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """The rotation ``quat_b`` then ``quat_a`` (Hamilton product a * b), (..., 4) x, y, z, w."""
+    ax, ay, az, aw = np.moveaxis(quat_a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(quat_b, -1, 0)
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
 
-    Rerun's capsules and cylinders are along their local +z, like MuJoCo's, so the geom
-    quaternion carries over; but a Rerun capsule starts at its translation and ends at
-    ``translation + length * z``, where a MuJoCo capsule is centred on its position.
-    """
-    common = {
-        "quaternions": [geom.quat],
-        "colors": [geom.rgba],
-        "fill_mode": rr.components.FillMode.Solid,
-    }
-    radius, half_length = float(geom.size[0]), float(geom.size[1])
+
+#: Rerun primitive of each MuJoCo geom kind (a sphere is an ellipsoid, a plane a flat box).
+PRIMITIVES = {
+    "box": "box",
+    "plane": "box",
+    "sphere": "ellipsoid",
+    "ellipsoid": "ellipsoid",
+    "cylinder": "cylinder",
+    "capsule": "capsule",
+}
+_ARCHETYPES = {
+    "box": rr.Boxes3D,
+    "ellipsoid": rr.Ellipsoids3D,
+    "cylinder": rr.Cylinders3D,
+    "capsule": rr.Capsules3D,
+}
+#: The component holding each primitive's position (Rerun's capsule starts at its
+#: translation and ends at ``translation + length * z``; the others are centred).
+_POSITION_FIELD = {"box": "centers", "ellipsoid": "centers", "cylinder": "centers",
+                   "capsule": "translations"}  # fmt: skip
+
+
+def _group(geoms: Sequence[_Geom]) -> dict[str, list[_Geom]]:
+    groups: dict[str, list[_Geom]] = {}
+    for geom in geoms:
+        groups.setdefault(PRIMITIVES[geom.kind], []).append(geom)
+    return groups
+
+
+def _half_sizes(geom: _Geom) -> np.ndarray:
     match geom.kind:
-        case "box":
-            return rr.Boxes3D(half_sizes=[geom.size], centers=[geom.pos], **common)
         case "plane":
             half_x, half_y = (h if h > 0 else INFINITE_PLANE_HALF_EXTENT_M for h in geom.size[:2])
-            return rr.Boxes3D(half_sizes=[(half_x, half_y, 0.0)], centers=[geom.pos], **common)
+            return np.array([half_x, half_y, 0.0])
         case "sphere":
-            return rr.Ellipsoids3D(half_sizes=[(radius,) * 3], centers=[geom.pos], **common)
-        case "ellipsoid":
-            return rr.Ellipsoids3D(half_sizes=[geom.size], centers=[geom.pos], **common)
-        case "cylinder":
-            return rr.Cylinders3D(
-                lengths=[2 * half_length], radii=[radius], centers=[geom.pos], **common
-            )
-        case "capsule":
-            start = geom.pos - _rotate(geom.quat, np.array([0.0, 0.0, half_length]))
-            return rr.Capsules3D(
-                lengths=[2 * half_length], radii=[radius], translations=[start], **common
-            )
-    raise AssertionError(f"unchecked geom kind {geom.kind!r}")
+            return np.full(3, geom.size[0])
+    return geom.size
 
 
-def _log_static_scene(stream: rr.RecordingStream, episode: _Episode) -> None:
+def _shape_fields(primitive: str, geoms: Sequence[_Geom]) -> dict[str, object]:
+    """The static fields of a primitive's instances: sizes and colours, solid."""
+    fields: dict[str, object] = {
+        "colors": np.array([g.rgba for g in geoms]),
+        "fill_mode": rr.components.FillMode.Solid,
+    }
+    if primitive in ("box", "ellipsoid"):
+        fields["half_sizes"] = np.array([_half_sizes(g) for g in geoms])
+    else:
+        fields["radii"] = [float(g.size[0]) for g in geoms]
+        fields["lengths"] = [2.0 * float(g.size[1]) for g in geoms]
+    return fields
+
+
+def _local_positions(primitive: str, geoms: Sequence[_Geom]) -> np.ndarray:
+    """(n, 3) m, where each primitive is placed in its body frame (a capsule's start)."""
+    pos = np.array([g.pos for g in geoms])
+    if primitive == "capsule":
+        half = np.array([[0.0, 0.0, g.size[1]] for g in geoms])
+        pos = pos - _rotate(np.array([g.quat for g in geoms]), half)
+    return pos
+
+
+def _moves(pos: np.ndarray, quat: np.ndarray) -> bool:
+    """Whether a body's poses (S, 3), (S, 4) ever leave :data:`STATIC_TOLERANCE` of the first."""
+    return bool(
+        np.any(np.abs(pos - pos[0]) > STATIC_TOLERANCE)
+        or np.any(np.abs(quat - quat[0]) > STATIC_TOLERANCE)
+    )
+
+
+def _world_poses(
+    episode: _Episode, primitive: str, geoms: Sequence[_Geom], steps: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """World positions (T, n, 3) and orientations (T, n, 4) of ``geoms`` at ``steps`` (None:
+    geoms of the world body, one pose)."""
+    local_pos, local_quat = _local_positions(primitive, geoms), np.array([g.quat for g in geoms])
+    if steps is None:
+        return local_pos[None], local_quat[None]
+    bodies = [episode.body_parts.index(g.body_part) for g in geoms]
+    body_pos = episode.body_pos[steps][:, bodies]
+    body_quat = episode.body_quat[steps][:, bodies]
+    position = body_pos + _rotate(body_quat, np.broadcast_to(local_pos, body_pos.shape))
+    orientation = _compose(body_quat, np.broadcast_to(local_quat, body_quat.shape))
+    return position, orientation / np.linalg.norm(orientation, axis=-1, keepdims=True)
+
+
+def _log_scene(stream: rr.RecordingStream, episode: _Episode) -> None:
+    """The geoms of the bodies that never move at ``scene/static`` (world frame, static); the
+    geoms of the moving bodies at ``scene/moving``: sizes, colours and names static, world
+    poses at the steps where any of them has moved more than :data:`POSE_TOLERANCE`."""
     # MuJoCo's world is z-up; the 3D view takes its up axis from its origin, the episode root.
     stream.log(episode.path, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    for geom in episode.geoms:
-        entity = f"{episode.path}/scene/{geom.body_part}/{geom.part}"
-        stream.log(entity, geom_archetype(geom), static=True)
-
-
-def _log_body_poses(stream: rr.RecordingStream, episode: _Episode, clock: rr.TimeColumn) -> None:
-    for index, body in enumerate(episode.body_parts):
-        stream.send_columns(
-            f"{episode.path}/scene/{body}",
-            indexes=[clock],
-            columns=rr.Transform3D.columns(
-                translation=episode.body_pos[:, index], quaternion=episode.body_quat[:, index]
-            ),
+    moving = {
+        body
+        for index, body in enumerate(episode.body_parts)
+        if _moves(episode.body_pos[:, index], episode.body_quat[:, index])
+    }
+    fixed = [g for g in episode.geoms if g.body_part not in moving]
+    if fixed:
+        shapes = []
+        for primitive, geoms in _group(fixed).items():
+            on_bodies = [g for g in geoms if g.body_part in episode.body_parts]
+            on_world = [g for g in geoms if g.body_part not in episode.body_parts]
+            ordered = on_bodies + on_world
+            positions = (
+                [_world_poses(episode, primitive, on_bodies, np.arange(1))] if on_bodies else []
+            )
+            if on_world:
+                positions.append(_world_poses(episode, primitive, on_world, None))
+            position = np.concatenate([p[0] for p, _ in positions])
+            orientation = np.concatenate([q[0] for _, q in positions])
+            shapes.append(
+                _ARCHETYPES[primitive].from_fields(
+                    **_shape_fields(primitive, ordered),
+                    **{_POSITION_FIELD[primitive]: position.astype(np.float32)},
+                    quaternions=orientation.astype(np.float32),
+                )
+            )
+        stream.log(f"{episode.path}/scene/static", *shapes, static=True)
+    moving_geoms = [g for g in episode.geoms if g.body_part in moving]
+    if not moving_geoms:
+        return
+    groups = _group(moving_geoms)
+    steps = np.arange(len(episode.time_ns))
+    poses = {
+        primitive: _world_poses(episode, primitive, geoms, steps)
+        for primitive, geoms in groups.items()
+    }
+    flat = np.concatenate(
+        [np.concatenate([p, q], axis=-1).reshape(len(steps), -1) for p, q in poses.values()], axis=1
+    )
+    steps = hold_steps(flat, POSE_TOLERANCE)
+    entity = f"{episode.path}/scene/moving"
+    stream.log(
+        entity,
+        *(_ARCHETYPES[primitive].from_fields(**_shape_fields(primitive, geoms))
+          for primitive, geoms in groups.items()),
+        static=True,
+    )  # fmt: skip
+    columns = []
+    for primitive, (position, orientation) in poses.items():
+        count = position.shape[1]
+        batch = _ARCHETYPES[primitive].columns(
+            **{_POSITION_FIELD[primitive]: position[steps].reshape(-1, 3).astype(np.float32)},
+            quaternions=orientation[steps].reshape(-1, 4).astype(np.float32),
         )
+        columns.extend(batch.partition([count] * len(steps)))
+    stream.send_columns(entity, indexes=_clock(episode, steps), columns=columns)
+
+
+def simplify_path(points: np.ndarray, tolerance: float = PATH_TOLERANCE) -> np.ndarray:
+    """The points of the polyline ``points`` (N, 3) to draw so that it passes within
+    ``tolerance`` (per coordinate) of every point of it (:func:`line_steps` along the
+    points); float32."""
+    keep = line_steps(np.arange(len(points), dtype=np.float64), points, tolerance)
+    return points[keep].astype(np.float32)
 
 
 def _log_paths(stream: rr.RecordingStream, episode: _Episode) -> None:
-    """Demonstrations, reproduction and the executed tip path, each a static line set."""
+    """Demonstrations, reproduction and the executed tip path, each a static line set,
+    simplified to within :data:`PATH_TOLERANCE`."""
     if episode.demonstrations:
         count = len(episode.demonstrations)
         stream.log(
             f"{episode.path}/demonstrations",
             rr.LineStrips3D(
-                list(episode.demonstrations),
+                [simplify_path(demo) for demo in episode.demonstrations],
                 colors=_DEMO_COLORS[np.arange(count) % len(_DEMO_COLORS)],
                 radii=_DEMO_RADIUS_M,
                 labels=[f"demo {i}" for i in range(count)],
@@ -505,41 +846,61 @@ def _log_paths(stream: rr.RecordingStream, episode: _Episode) -> None:
     stream.log(
         f"{episode.path}/reproduction",
         rr.LineStrips3D(
-            [episode.reproduction], colors=[_REPRODUCTION_COLOR], radii=_REPRODUCTION_RADIUS_M
+            [simplify_path(episode.reproduction)],
+            colors=[_REPRODUCTION_COLOR],
+            radii=_REPRODUCTION_RADIUS_M,
         ),
         static=True,
     )
     stream.log(
         f"{episode.path}/tip_trace",
-        rr.LineStrips3D([episode.tip], colors=[_TIP_COLOR], radii=_TRACE_RADIUS_M),
+        rr.LineStrips3D([simplify_path(episode.tip)], colors=[_TIP_COLOR], radii=_TRACE_RADIUS_M),
         static=True,
     )
 
 
-def _log_moving_point(
-    stream: rr.RecordingStream,
-    entity: str,
-    positions: np.ndarray,
-    clock: rr.TimeColumn,
-    color: tuple[int, int, int, int],
-    radius: float,
-) -> None:
-    """One point per step at ``entity``; its colour and radius logged once, static."""
-    stream.log(entity, rr.Points3D.from_fields(colors=[color], radii=[radius]), static=True)
-    stream.send_columns(entity, indexes=[clock], columns=rr.Points3D.columns(positions=positions))
+def _log_tip(stream: rr.RecordingStream, episode: _Episode) -> None:
+    """The actual and the commanded tool tip, instances 0 and 1 of ``tip`` (labelled "tip" and
+    "target"), at the steps where either moves; colours, radii and labels static."""
+    entity = f"{episode.path}/tip"
+    stream.log(
+        entity,
+        rr.Points3D.from_fields(
+            colors=[_TIP_COLOR, _TARGET_COLOR],
+            radii=[_POINT_RADIUS_M, _POINT_RADIUS_M],
+            labels=list(TIP_LABELS),
+        ),
+        static=True,
+    )
+    positions = np.stack([episode.tip, episode.target], axis=1).astype(np.float32)  # (S, 2, 3)
+    steps = hold_steps(positions, POSE_TOLERANCE)
+    stream.send_columns(
+        entity,
+        indexes=_clock(episode, steps),
+        columns=rr.Points3D.columns(positions=positions[steps].reshape(-1, 3)).partition(
+            [2] * len(steps)
+        ),
+    )
 
 
 def _log_scalars(
     stream: rr.RecordingStream,
-    parent: str,
-    series: Mapping[str, np.ndarray],
-    clock: rr.TimeColumn,
+    episode: _Episode,
+    entity: str,
+    values: np.ndarray,
+    names: Sequence[str] | None,
 ) -> None:
-    """Each (S,) series of ``series`` at ``<parent>/<name>``, one send_columns call each."""
-    for name, values in series.items():
-        stream.send_columns(
-            f"{parent}/{name}", indexes=[clock], columns=rr.Scalars.columns(scalars=values)
-        )
+    """(S, K) ``values`` at ``entity``, K series (named ``names``) at the steps where any
+    changes; float32 precision."""
+    values = values.astype(np.float32).astype(np.float64)
+    if names is not None:
+        stream.log(entity, rr.SeriesLines(names=list(names)), static=True)
+    steps = line_steps(episode.time_ns * 1e-9, values, signal_tolerance(values))
+    stream.send_columns(
+        entity,
+        indexes=_clock(episode, steps),
+        columns=rr.Scalars.columns(scalars=values[steps]),
+    )
 
 
 def _tip_at(episode: _Episode, when_ns: np.ndarray) -> np.ndarray:
@@ -550,6 +911,8 @@ def _tip_at(episode: _Episode, when_ns: np.ndarray) -> np.ndarray:
 
 
 def _log_events(stream: rr.RecordingStream, episode: _Episode) -> None:
+    """Each event: a line of the text log and a labelled marker at the tool tip, one row of
+    the ``events`` entity (on ``frame``, the recorded step at or before it)."""
     if len(episode.event_ns) == 0:
         return
     outside = (episode.event_ns < episode.time_ns[0]) | (episode.event_ns > episode.time_ns[-1])
@@ -559,110 +922,185 @@ def _log_events(stream: rr.RecordingStream, episode: _Episode) -> None:
             episode.path,
             int(np.sum(outside)),
         )
-    clock = rr.TimeColumn(TIMELINE, duration=episode.event_ns.astype("timedelta64[ns]"))
+    frames = np.clip(np.searchsorted(episode.time_ns, episode.event_ns, side="right") - 1, 0, None)
+    clock = [
+        rr.TimeColumn(TIMELINE, duration=episode.event_ns.astype("timedelta64[ns]")),
+        rr.TimeColumn(FRAME_TIMELINE, sequence=frames),
+    ]
     texts = [
         f"{kind}: {text}"
         for kind, text in zip(episode.event_kinds, episode.event_texts, strict=True)
     ]
+    count = len(texts)
     stream.send_columns(
         f"{episode.path}/events",
-        indexes=[clock],
-        columns=rr.TextLog.columns(text=texts, level=["INFO"] * len(texts)),
+        indexes=clock,
+        columns=[
+            *rr.TextLog.columns(text=texts),
+            *rr.Points3D.columns(
+                positions=_tip_at(episode, episode.event_ns).astype(np.float32),
+                labels=list(episode.event_kinds),
+                colors=[_EVENT_COLOR] * count,
+                radii=[_EVENT_RADIUS_M] * count,
+            ),
+        ],
     )
-    markers = f"{episode.path}/event_markers"
-    stream.log(
-        markers,
-        rr.Points3D.from_fields(colors=[_EVENT_COLOR], radii=[_EVENT_RADIUS_M], show_labels=True),
-        static=True,
-    )
+
+
+def _log_video(stream: rr.RecordingStream, episode: _Episode) -> None:
+    """The MP4 at ``video`` (static) and, at each frame's time, the reference to it."""
+    video = episode.video
+    if video is None:
+        return
+    entity = f"{episode.path}/video"
+    asset = rr.AssetVideo(path=video.path)
+    stream.log(entity, asset, static=True)
+    pts_ns = asset.read_frame_timestamps_nanos()
+    count = min(len(pts_ns), len(video.frame_ns))
+    if count != len(video.frame_ns) or count != len(pts_ns):
+        log.warning(
+            "%s: %d frames in %s, %d frame times given; showing the first %d",
+            episode.path,
+            len(pts_ns),
+            video.path,
+            len(video.frame_ns),
+            count,
+        )
+    when = video.frame_ns[:count]
+    frames = np.clip(np.searchsorted(episode.time_ns, when, side="right") - 1, 0, None)
     stream.send_columns(
-        markers,
-        indexes=[clock],
-        columns=rr.Points3D.columns(
-            positions=_tip_at(episode, episode.event_ns), labels=list(episode.event_kinds)
-        ),
+        entity,
+        indexes=[
+            rr.TimeColumn(TIMELINE, duration=when.astype("timedelta64[ns]")),
+            rr.TimeColumn(FRAME_TIMELINE, sequence=frames),
+        ],
+        columns=rr.VideoFrameReference.columns_nanos(pts_ns[:count]),
     )
 
 
 def _log_checked_episode(stream: rr.RecordingStream, episode: _Episode) -> None:
-    clock = rr.TimeColumn(TIMELINE, duration=episode.time_ns.astype("timedelta64[ns]"))
-    _log_static_scene(stream, episode)
-    _log_body_poses(stream, episode, clock)
+    _log_scene(stream, episode)
     _log_paths(stream, episode)
-    _log_moving_point(
-        stream, f"{episode.path}/tip", episode.tip, clock, _TIP_COLOR, _POINT_RADIUS_M
-    )
-    _log_moving_point(
-        stream, f"{episode.path}/target", episode.target, clock, _TARGET_COLOR, _POINT_RADIUS_M
-    )
-    joints = dict(zip(episode.joint_parts, episode.joints.T, strict=True))
-    _log_scalars(stream, f"{episode.path}/joints", joints, clock)
-    _log_scalars(stream, f"{episode.path}/signals", episode.signals, clock)
+    _log_tip(stream, episode)
+    _log_scalars(stream, episode, f"{episode.path}/joints", episode.joints, episode.joint_names)
+    for part, signal in episode.signals.items():
+        _log_scalars(stream, episode, f"{episode.path}/signals/{part}", signal.values, signal.names)
     _log_events(stream, episode)
+    _log_video(stream, episode)
 
 
 # --------------------------------------------------------------------------------------------
 # Blueprint
 
 
-def _episode_layout(path: str) -> rrb.Container:
-    """One episode: the 3D scene left, the time series and event log right."""
+@dataclass(frozen=True)
+class EpisodeLayout:
+    """What the blueprint shows of one episode: its path, the entity parts of its signals
+    (``signals/<part>``), whether it has a video, and the 3D view's initial eye (2, 3) m."""
+
+    path: str
+    signals: tuple[str, ...] = tuple(name for name, _ in SIGNAL_VIEWS)
+    video: bool = False
+    eye: np.ndarray | None = None
+
+
+def _as_layout(episode: str | EpisodeLayout) -> EpisodeLayout:
+    if isinstance(episode, EpisodeLayout):
+        return episode
+    return EpisodeLayout(episode_entity_path(episode))
+
+
+def _episode_layout(layout: EpisodeLayout) -> rrb.Container:
+    """One episode: the 3D scene (and the video) left; the time series and events right."""
+    path = layout.path
     signals = f"{path}/signals"
-    known = [f"- $origin/{name}" for name, _ in SIGNAL_VIEWS]
+    named = [(name, title) for name, title in SIGNAL_VIEWS if name in layout.signals]
+    others = [name for name in layout.signals if name not in dict(SIGNAL_VIEWS)]
     plots = [
         rrb.TimeSeriesView(origin=f"{path}/joints", name="joint angles (rad)"),
         *(
             rrb.TimeSeriesView(origin=signals, contents=f"$origin/{name}", name=title)
-            for name, title in SIGNAL_VIEWS
+            for name, title in named
         ),
-        rrb.TimeSeriesView(origin=signals, contents=["+ $origin/**", *known], name="other signals"),
+        *(
+            [
+                rrb.TimeSeriesView(
+                    origin=signals,
+                    contents=[f"+ $origin/{name}" for name in others],
+                    name="other signals",
+                )
+            ]
+            if others
+            else []
+        ),
         rrb.TextLogView(origin=f"{path}/events", name="events"),
     ]
+    eye = None
+    if layout.eye is not None:
+        eye = rrb.EyeControls3D(
+            position=layout.eye[0], look_target=layout.eye[1], eye_up=(0.0, 0.0, 1.0)
+        )
     scene = rrb.Spatial3DView(
         origin=path,
         contents=[
             "+ $origin/**",
             "- $origin/joints/**",
             "- $origin/signals/**",
-            "- $origin/events",
+            "- $origin/video/**",
         ],
         name="scene",
+        eye_controls=eye,
     )
-    return rrb.Horizontal(scene, rrb.Vertical(*plots), column_shares=[3, 2], name=path)
+    left: rrb.View | rrb.Container = scene
+    if layout.video:
+        video = rrb.Spatial2DView(origin=f"{path}/video", name="video")
+        left = rrb.Vertical(scene, video, row_shares=[3, 2])
+    return rrb.Horizontal(left, rrb.Vertical(*plots), column_shares=[3, 2], name=path)
 
 
-def _comparison_layout(paths: Sequence[str]) -> rrb.Container:
+def _comparison_layout(layouts: Sequence[EpisodeLayout]) -> rrb.Container:
     """All episodes together: their paths in one 3D view, each named signal in one plot."""
     overlays = [
-        f"+ {path}/{entity}"
-        for path in paths
+        f"+ {layout.path}/{entity}"
+        for layout in layouts
         for entity in ("demonstrations", "reproduction", "tip_trace", "tip")
     ]
     plots = [
-        rrb.TimeSeriesView(contents=[f"+ {path}/signals/{name}" for path in paths], name=title)
+        rrb.TimeSeriesView(
+            contents=[
+                f"+ {layout.path}/signals/{name}" for layout in layouts if name in layout.signals
+            ],
+            name=title,
+        )
         for name, title in SIGNAL_VIEWS
+        if any(name in layout.signals for layout in layouts)
     ]
     return rrb.Grid(
         rrb.Spatial3DView(contents=overlays, name="paths, all episodes"), *plots, name="compare"
     )
 
 
-def default_blueprint(episode_paths: Sequence[str]) -> rrb.Blueprint:
-    """The layout saved into the recording: a tab per episode, plus a "compare" tab for several.
+def default_blueprint(episodes: Sequence[str | EpisodeLayout]) -> rrb.Blueprint:
+    """The layout saved into the recording; it opens on the first episode's tab.
 
-    Each episode's tab has a 3D view of its scene (robot links and props, demonstrations,
-    reproduction, tip trace, tip, target and event markers), time series of the joint angles,
-    tip error, button travel, contact force and any other signal, and a log of its events.
-    The "compare" tab overlays every episode's paths and plots each named signal of every
-    episode on one axis.
+    The first :data:`MAX_EPISODE_TABS` episodes get a tab each. An episode's tab has its 3D
+    scene (robot links and props, demonstrations, reproduction, tip trace, tip, target and
+    event markers), seen from the episode's ``eye`` when it has one, its video below it if
+    it has one, and on the right the time series of
+    the joint angles, of each signal of :data:`SIGNAL_VIEWS` it has (tip error, button travel,
+    contact force) and of its other signals, and the log of its events. With several
+    episodes, a last "compare" tab overlays every episode's paths and plots each named signal
+    of every episode on one axis. ``episodes`` are paths or :class:`EpisodeLayout` (a bare
+    path has the :data:`SIGNAL_VIEWS` signals, no video and Rerun's own camera).
     """
-    paths = [episode_entity_path(path) for path in episode_paths]
-    if not paths:
+    layouts = [_as_layout(episode) for episode in episodes]
+    if not layouts:
         raise ValueError("episode_paths: empty")
-    tabs = [_episode_layout(path) for path in paths]
-    if len(paths) > 1:
-        tabs.append(_comparison_layout(paths))
-    return rrb.Blueprint(rrb.Tabs(*tabs), rrb.TimePanel(timeline=TIMELINE))
+    tabs = [_episode_layout(layout) for layout in layouts[:MAX_EPISODE_TABS]]
+    if len(layouts) > 1:
+        tabs.append(_comparison_layout(layouts))
+    root = tabs[0] if len(tabs) == 1 else rrb.Tabs(*tabs, active_tab=0)
+    return rrb.Blueprint(root, rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)
 
 
 # --------------------------------------------------------------------------------------------
@@ -707,7 +1145,7 @@ class RunRecorder:
         self.path = Path(path)
         self.part_path = self.path.with_name(self.path.name + PART_SUFFIX)
         self._blueprint = blueprint
-        self._episode_paths: list[str] = []
+        self._layouts: list[EpisodeLayout] = []
         # Chosen here: a disabled stream's get_recording_id() fails an assertion.
         self.recording_id = recording_id if recording_id is not None else uuid.uuid4().hex
         self._stream: rr.RecordingStream | None = rr.RecordingStream(
@@ -728,7 +1166,7 @@ class RunRecorder:
     @property
     def episode_paths(self) -> tuple[str, ...]:
         """Entity paths of the episodes logged so far, in order."""
-        return tuple(self._episode_paths)
+        return tuple(layout.path for layout in self._layouts)
 
     def log_episode(self, episode: EpisodeRecording) -> None:
         """Validate ``episode`` and send it: static data once, per-step data in columns.
@@ -741,7 +1179,7 @@ class RunRecorder:
         if self._stream is None:
             raise RuntimeError(f"RunRecorder({self.path}) is closed")
         checked = check_episode(episode)
-        clash = [other for other in self._episode_paths if _nested(checked.path, other)]
+        clash = [other for other in self.episode_paths if _nested(checked.path, other)]
         if clash:
             raise ValueError(f"path: {checked.path!r} overlaps already logged {clash[0]!r}")
         if not self._enabled:
@@ -750,7 +1188,11 @@ class RunRecorder:
         # Strict, so a Rerun error raises here instead of becoming a warning and a hole.
         with catch_and_log_exceptions(context="RunRecorder.log_episode", strict=True):
             _log_checked_episode(self._stream, checked)
-        self._episode_paths.append(checked.path)
+        self._layouts.append(
+            EpisodeLayout(
+                checked.path, tuple(checked.signals), checked.video is not None, checked.eye
+            )
+        )
         log.debug(
             "logged %s: %d steps, %d bodies in %.3f s",
             checked.path,
@@ -767,10 +1209,10 @@ class RunRecorder:
         stream, self._stream = self._stream, None
         if stream is None or not self._enabled:
             return
-        if self._episode_paths or self._blueprint is not None:
+        if self._layouts or self._blueprint is not None:
             blueprint = self._blueprint
             if blueprint is None:
-                blueprint = default_blueprint(self._episode_paths)
+                blueprint = default_blueprint(self._layouts)
             stream.send_blueprint(blueprint, make_active=True, make_default=True)
         stream.flush()
         # Dropping Rerun's FileSink joins its writer thread, which writes the footer: once
@@ -782,7 +1224,7 @@ class RunRecorder:
             return
         os.replace(self.part_path, self.path)
         _fsync(self.path.parent)
-        log.info("wrote %s (%d episodes)", self.path, len(self._episode_paths))
+        log.info("wrote %s (%d episodes)", self.path, len(self._layouts))
 
     def __enter__(self) -> Self:
         return self

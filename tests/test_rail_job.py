@@ -7,7 +7,6 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
-import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
@@ -79,29 +78,31 @@ def test_press_smoke_run_writes_results_and_a_readable_recording(tmp_path):
 
     chunks = RrdReader(record).store().stream().to_chunks()
     entities = {c.entity_path for c in chunks}
+    for entity in entities - {"/"}:  # no trailing dots (dm_control's "ur5e/" frames)
+        assert not any(part.endswith(".") for part in entity.split("/")), entity
     for row in rows:
         root = (f"/press/start/config_{row['config']}/mc-elmap/user_{row['test_user']}/"
                 f"demo_{row['demo']}")  # fmt: skip
-        assert f"{root}/tip" in entities and f"{root}/reproduction" in entities
-        tip_rows = sum(c.num_rows for c in chunks if c.entity_path == f"{root}/tip"
-                       and not c.is_static)  # fmt: skip
-        peaks = []
-        for cap in (0, 1):
-            entity = f"{root}/signals/button_travel_{cap}_m"
-            batches = [c.to_record_batch() for c in chunks if c.entity_path == entity]
-            values = np.concatenate(
-                [np.asarray(b.column("Scalars:scalars").flatten()) for b in batches]
-            )
-            times = np.concatenate(
-                [b.column("sim_time").cast(pa.int64()).to_numpy() for b in batches]
-            )
-            assert tip_rows == len(values) == len(times) > 100
-            peaks.append(values.max())
+        assert {f"{root}/{e}" for e in ("tip", "reproduction", "scene/static", "scene/moving",
+                                         "joints", "events")} <= entities  # fmt: skip
+        assert not any(c.entity_path == f"{root}/scene/static" and not c.is_static
+                       for c in chunks)  # fmt: skip
+        batches = [c.to_record_batch() for c in chunks if not c.is_static
+                   and c.entity_path == f"{root}/signals/button_travel_m"]  # fmt: skip
+        values = np.array(sum((b.column("Scalars:scalars").to_pylist() for b in batches), []))
+        frames = np.concatenate([b.column("frame").to_numpy() for b in batches])
+        assert values.shape[1] == 2 and len(frames) == len(values) >= 2
         # The logged travel of the buttons is the episode's: the peak over both caps is the
-        # result's to within what the 50 Hz subsampling can miss.
+        # result's to within what the 30 Hz recording can miss.
         peak = float(row["peak_travel"])
-        assert max(peaks) <= peak + 1e-12
-        assert max(peaks) == pytest.approx(peak, abs=1e-3)
+        assert values.max() <= peak + 1e-6
+        assert values.max() == pytest.approx(peak, abs=1e-3)
+        events = [c.to_record_batch() for c in chunks if c.entity_path == f"{root}/events"]
+        texts = sum((b.column("TextLog:text").to_pylist() for b in events), [])
+        onsets = [text for (text,) in texts if text.startswith("press_onset")]
+        assert onsets and all(text.endswith(" mm") and "travel" in text for text in onsets)
+    # at most 200 kB an episode, the blueprint included
+    assert record.stat().st_size <= 200_000 * len(rows)
 
 
 def _fake_demos(skill: str, users=(1, 2, 3)):
