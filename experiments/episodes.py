@@ -101,6 +101,8 @@ class EpisodeSpec:
     params: str = "{}"
     orientation: str = "down"
     code_version: str = ""
+    #: Folder to render the episode's MP4 into ("": no video); see :mod:`experiments.video`.
+    video: str = ""
 
     def identity(self) -> dict:
         """The row's identity cells (:data:`KEY_COLUMNS`, plus ``params``)."""

@@ -29,6 +29,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from experiments import capture  # noqa: E402
 from experiments.code_version import code_version  # noqa: E402
 from experiments.data.lasa import load_shape, paper_constraints  # noqa: E402
 from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
@@ -121,6 +122,7 @@ def run_letter(options) -> int:
                 code_version=code_version(),
             )
         )  # fmt: skip
+    specs = capture.select(options, specs)  # --record-episodes, --video
     columns = ("letter", *METRIC_COLUMNS[:3], *result_columns("write"))
     table = ResultsTable(options.out / "results.csv", columns, LETTER_KEY_COLUMNS)
     keys = [table.key({"letter": options.letter, **spec.identity()}) for spec in specs]

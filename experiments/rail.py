@@ -61,6 +61,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments import capture
 from experiments.cli import HelpFormatter, MethodSpec, fail, parse_method_specs
 from experiments.code_version import code_version
 from experiments.data import rail as rail_data
@@ -126,6 +127,10 @@ class JobOptions:
     drop_other_versions: bool = False
     #: The command-line arguments, for the resume command and the report.
     argv: tuple[str, ...] = ()
+    #: ``--video DIR``: render the captured episodes to MP4s there.
+    video: Path | None = None
+    #: ``--record-episodes``: the episodes ``--record`` and ``--video`` capture (None: all).
+    record_episodes: capture.EpisodeSelection | None = None
 
 
 def parse_ids(text: str | None, flag: str) -> tuple[int, ...] | None:
@@ -247,7 +252,7 @@ def plan_episodes(
                             code_version=code_version(),
                         )
                     )
-    return specs, fits
+    return capture.select(options, specs), fits
 
 
 def result_order(row: dict) -> tuple:
@@ -284,7 +289,7 @@ def run_job(options: JobOptions) -> int:
                     "reruns them)", len(specs) - len(todo), len(specs), table.path,
                     code_version())  # fmt: skip
     recorder = None
-    if options.record is not None and todo:
+    if options.record is not None and any(specs[i].record for i in todo):
         from experiments.recording import RunRecorder
 
         record = free_path(options.record)
@@ -433,6 +438,11 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         "--method all --group both with the default settings; else a folder "
                         "under runs/rail/ named after the options)")  # fmt: skip
     parser.add_argument("--record", type=Path, metavar="PATH.rrd", help="write a Rerun recording")
+    parser.add_argument("--record-episodes", metavar="SELECTION", help=capture.SELECTION_HELP)
+    parser.add_argument("--video", type=Path, metavar="DIR",
+                        help="render each episode run (or each of --record-episodes) headless to "
+                        "DIR/<entity path with / as __>.mp4, 30 fps; with --record the videos "
+                        "are embedded in the recording too")  # fmt: skip
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                         help="worker processes (capped at the number of episodes)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0,
@@ -523,6 +533,8 @@ def parse_options(argv: list[str]) -> JobOptions:
             parser.error(f"--letter: {exc}")
     if args.record is not None and args.record.suffix != ".rrd":
         parser.error(f"--record {args.record}: the file name must end in .rrd")
+    if args.record_episodes is not None and args.record is None and args.video is None:
+        raise fail("--record-episodes needs --record or --video")
     configs = None if args.config == "all" else parse_ids(args.config, "--config")
     options = JobOptions(
         skill=args.skill,
@@ -548,12 +560,16 @@ def parse_options(argv: list[str]) -> JobOptions:
         force=args.force,
         drop_other_versions=args.drop_other_versions,
         argv=tuple(argv),
+        video=args.video,
+        record_episodes=capture.parse_selection(args.record_episodes, "--record-episodes"),
     )
     options = dataclasses.replace(options, out=args.out or default_out(options))
     try:
         check_output_dir(options.out, "--out")
         if options.record is not None:
             check_output_file(options.record, "--record")
+        if options.video is not None:
+            check_output_dir(options.video, "--video")
     except OutputError as exc:
         raise fail(str(exc)) from None
     return options
