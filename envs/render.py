@@ -12,17 +12,25 @@ the right; :func:`camera_eye` gives its position and look-at point for other vie
 In software rendering (Mesa's llvmpipe behind EGL on a machine without a GPU) multisample
 anti-aliasing costs most: MuJoCo's default 4 samples took 12 to 20 ms a 640x360 frame here,
 none 3.5 to 6 ms; so the renderer is made with ``multisamples=0`` unless asked, and with a
-shadow map of ``shadow_size`` (1024 px) instead of MuJoCo's 4096.
+shadow map of ``shadow_size`` (1024 px) instead of MuJoCo's 4096. Importing this module sets
+``LP_NUM_THREADS=0`` (unless set): llvmpipe then rasterises in the calling thread instead of
+a thread per core.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+# Mesa's software rasteriser (llvmpipe) starts a thread per core by default; they compete with
+# the episodes, which already run one per core, and made a press episode with its video 1.7
+# times slower (6.9 s instead of 3.9 s here, 2 cores). Read when the first GL context is made.
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 #: Frames per second of the rendered video.
 DEFAULT_FPS = 30.0

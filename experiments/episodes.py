@@ -3,7 +3,10 @@
 :func:`run_spec` runs in a worker process: it calls :func:`envs.run_episode`, flattens the
 result into one row of ``results.csv`` (columns :func:`result_columns`; lengths in m, forces
 in N, times in s, angles in rad) and, when asked, converts the episode's time series into an
-:class:`experiments.recording.EpisodeRecording`, subsampled to :data:`RECORD_RATE_HZ`.
+:class:`experiments.recording.EpisodeRecording`, subsampled to :data:`RECORD_RATE_HZ`; with
+``EpisodeSpec.video`` it renders the episode to an MP4 there as it runs
+(:class:`experiments.video.VideoRecorder`, the ``recorder`` of :func:`envs.run_episode`), and
+the recording embeds it. ``episode_seconds`` leaves the rendering and encoding time out.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import numpy as np
 
 import envs
 from envs.trajectory import resample_quaternions
-from experiments.recording import EpisodeRecording, SceneGeom
+from experiments.recording import EpisodeRecording, SceneGeom, VideoFile
 
 log = logging.getLogger(__name__)
 
@@ -139,13 +142,15 @@ class EpisodeSpec:
 @dataclass(frozen=True)
 class EpisodeOutcome:
     """What a worker sends back: the CSV row, the recording (or None) and the few time series
-    the report plots (``series``: time (S,) s and per-skill signals, subsampled)."""
+    the report plots (``series``: time (S,) s and per-skill signals, subsampled); ``video``
+    the MP4 it wrote ("" if none)."""
 
     row: dict
     recording: EpisodeRecording | None
     series: dict
     path: np.ndarray
     demonstration: np.ndarray
+    video: str = ""
 
 
 #: Where a run keeps each finished episode's plot data (:func:`save_plot_data`), under its
@@ -231,6 +236,12 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
     orientations = None
     if spec.quats is not None:
         orientations = resample_quaternions(spec.quats, len(spec.path))
+    video = None
+    if spec.video:
+        from experiments.capture import video_name
+        from experiments.video import VideoRecorder
+
+        video = VideoRecorder(Path(spec.video) / video_name(spec.entity_path))
     started = time.perf_counter()
     result = envs.run_episode(
         spec.skill,
@@ -240,8 +251,14 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
         orientations=orientations,
         mode=spec.mode,
         config=_episode_config(spec),
+        recorder=video,
     )
-    seconds = time.perf_counter() - started
+    # The episode's own time: rendering and encoding its video are left out.
+    seconds = time.perf_counter() - started - (video.seconds if video else 0.0)
+    video_file = video.finish() if video else None
+    if video is not None:
+        log.debug("%s: video %s in %.2f s", spec.entity_path, video.error or "written",
+                  video.seconds)  # fmt: skip
     row = {
         **spec.identity(),
         "success": result.success,
@@ -263,14 +280,17 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
         "sim_time": result.sim_time,
         **_summary_row(spec.skill, result.task),
     }
+    video_path = str(video_file[0]) if video_file else ""
     if result.series is None or len(result.series.time) == 0:
-        return EpisodeOutcome(row, None, {}, spec.path, spec.demonstration)
+        return EpisodeOutcome(row, None, {}, spec.path, spec.demonstration, video_path)
     keep = _subsample(result.series.time)
     series = _report_series(spec.skill, result, keep)
     recording = None
     if spec.record:
         recording = _recording(spec, result, record_steps(result.series.time, RECORD_RATE_HZ))
-    return EpisodeOutcome(row, recording, series, spec.path, spec.demonstration)
+        if video_file is not None:
+            recording = dataclasses.replace(recording, video=VideoFile(*video_file))
+    return EpisodeOutcome(row, recording, series, spec.path, spec.demonstration, video_path)
 
 
 def crash_row(spec: EpisodeSpec, reason: str) -> dict:

@@ -344,8 +344,10 @@ def run_job(options: JobOptions) -> int:
                    other_versions=len(table.rows) - len(current),
                    recording=str(recorder.path) if recorder else None)  # fmt: skip
     print(summary_table(outcomes))
+    videos = sum(bool(outcome.video) for outcome in fresh)
     print(f"{len(todo)} episodes run in {elapsed:.1f} s, {len(specs) - len(todo)} already done; "
-          f"wrote {options.out}/" + (f" and {recorder.path}" if recorder else ""))  # fmt: skip
+          f"wrote {options.out}/" + (f" and {recorder.path}" if recorder else "")
+          + (f" and {videos} videos in {options.video}/" if options.video else ""))  # fmt: skip
     return 0
 
 

@@ -187,7 +187,7 @@ class SceneGeom:
 
 
 @dataclass(frozen=True)
-class EpisodeVideo:
+class VideoFile:
     """An MP4 of the episode, to be embedded in the recording (:class:`rr.AssetVideo`).
 
     Attributes:
@@ -249,7 +249,7 @@ class EpisodeRecording:
     events: tuple[tuple[float, str, str], ...]
     signal_series: Mapping[str, Sequence[str]] = field(default_factory=dict)
     eye: np.ndarray | None = None
-    video: EpisodeVideo | None = None
+    video: VideoFile | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -490,8 +490,8 @@ def _check_signals(signals: object, series: object, steps: int) -> dict[str, _Si
 def _check_video(video: object) -> _Video | None:
     if video is None:
         return None
-    if not isinstance(video, EpisodeVideo):
-        raise ValueError(f"video: expected an EpisodeVideo, got {type(video).__name__}")
+    if not isinstance(video, VideoFile):
+        raise ValueError(f"video: expected a VideoFile, got {type(video).__name__}")
     path = Path(video.path)
     if not path.is_file():
         raise ValueError(f"video.path: {path} is not a file")

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
-import numpy as np
-import pytest
+import os
 
-from experiments.data.lasa import load_shape
+# Headless rendering (envs.render, experiments.video): before anything imports mujoco.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from experiments.data.lasa import load_shape  # noqa: E402
 
 
 @pytest.fixture(scope="session")
