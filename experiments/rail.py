@@ -44,7 +44,9 @@ reruns them). A crashed episode is its own row and is rerun on resume; Ctrl-C or
 keeps every finished row, prints the command that resumes and exits 130. ``README.md`` and
 the figures are rebuilt at the end from every row of the current code in the folder;
 ``--record PATH.rrd`` writes a Rerun recording of the episodes run (to ``PATH-2.rrd``... if
-``PATH`` exists: an earlier run's recording is never overwritten).
+``PATH`` exists: an earlier run's recording is never overwritten); ``--video DIR`` renders them
+to MP4s (:mod:`experiments.video`); ``--record-episodes`` chooses which
+(:mod:`experiments.capture`).
 """
 
 from __future__ import annotations
