@@ -3,11 +3,21 @@
 """Compiled kernels of the E-step (:mod:`mcelmap.clustering`).
 
 :func:`assign` finds the exact nearest node of every sample, with bounds. Each sample keeps
-its ``k`` nearest nodes when it was last scanned (its candidates) and a lower bound on the
-distance to every other node: the distance to the (k+1)-th nearest, lowered by the largest
-node shift since. When the nearest candidate is closer than that bound, it is the nearest node
-of all, at the cost of ``k`` distances; otherwise the sample is scanned against every node
-again.
+``k`` candidate nodes, its nearest and runner-up at the last call first, and two lower bounds:
+``inner`` on the distance to the other candidates and ``outside`` on the distance to every
+node that is not a candidate. A call lowers ``inner`` by the largest shift of those
+candidates since the last call, and ``outside`` by the largest shift of all nodes. Then, in
+order of cost:
+
+1. the nearer of the first two candidates, if it beats ``inner`` and ``outside``, is the
+   nearest node (two distances: only samples near a node's border with a third one go on);
+2. else the nearest candidate, if it beats ``outside`` (``k`` distances);
+3. else the sample borrows the candidates of the last sample scanned in this call, ``o``,
+   whose bound for it is ``outside_o - |p - p_o|`` (triangle inequality), if ``p`` is near
+   enough to ``p_o``; samples come in order along each demonstration, so one scan serves
+   the next few dozen (and, on the first call, when no sample has bounds yet, every sample);
+4. else the sample is scanned against every node: its ``k`` nearest become its candidates,
+   the third and the (k+1)-th nearest distances its bounds.
 
 Squared distances are summed dimension by dimension as ``(p_0 - n_0)^2 + (p_1 - n_1)^2 + ...``
 (the module is compiled with ``-ffp-contract=off``, so no fused multiply-add changes the
@@ -23,9 +33,15 @@ from libc.stdlib cimport free, malloc
 
 cdef enum:
     BUFFER = 33  # the scan's buffer: MAX_CANDIDATES + 1 distances
+    BLOCK = 8  # nodes per bounding ball of a scan
 
 #: Most candidates a sample can keep.
 MAX_CANDIDATES = BUFFER - 1
+# A sample borrows a scanned sample's candidates while their distance is at most this share of
+# the scanned sample's slack (its bound less its nearest distance), so that the borrowed bound
+# keeps about half the slack a scan would give it (measured on LASA: 0.25 needs the fewest
+# scans over a fit).
+cdef double BORROW_SHARE = 0.25
 
 
 cdef inline void insert(
@@ -40,138 +56,263 @@ cdef inline void insert(
     owner[slot] = node
 
 
+cdef inline double squared_distance(
+    const double* point, const double* node, Py_ssize_t n_dims
+) noexcept nogil:
+    cdef double diff = point[0] - node[0]
+    cdef double dist = diff * diff
+    cdef Py_ssize_t dim
+    for dim in range(1, n_dims):
+        diff = point[dim] - node[dim]
+        dist = dist + diff * diff
+    return dist
+
+
 cdef Py_ssize_t scan(
     const double* point,
-    const double* columns,
+    const double* nodes,
     Py_ssize_t n_nodes,
     Py_ssize_t n_dims,
+    const double* centres,
+    const double* radii,
+    double margin,
     Py_ssize_t k,
     Py_ssize_t guess,
     double* distances,
+    Py_ssize_t* inside,
     Py_ssize_t* candidates,
+    double* inner,
     double* outside,
 ) noexcept nogil:
-    """Scan all nodes for one sample (``columns``: nodes as (d, M)): write its k candidates and
-    bound, return its nearest node. ``guess`` is a node likely to be near it; ``distances`` is
-    scratch space for M values."""
-    cdef Py_ssize_t j, c, kept, first, last
-    cdef double dist, limit, coordinate = point[0]
+    """Compare one sample with every node: write its k candidates, nearest first, and its
+    bounds; return its nearest node. ``guess`` is a node likely to be near it; the nodes in
+    blocks of ``BLOCK`` lie in balls of ``centres`` (B, d) and ``radii`` (B,); ``distances``
+    and ``inside`` are scratch space for M values each."""
+    cdef Py_ssize_t j, c, t, b, kept, first, last, within = 0
+    cdef double dist, limit, reach
     cdef double smallest[BUFFER]
     cdef Py_ssize_t owner[BUFFER]
-    # Node by node in the inner loop, so the compiler can vectorise it.
-    for j in range(n_nodes):
-        dist = coordinate - columns[j]
-        distances[j] = dist * dist
-    for c in range(1, n_dims):
-        coordinate = point[c]
-        for j in range(n_nodes):
-            dist = coordinate - columns[c * n_nodes + j]
-            distances[j] = distances[j] + dist * dist
     # The k + 1 nodes of index nearest the guess bound the (k + 1)-th smallest distance from
     # above; nodes farther than that bound cannot be among the k + 1 nearest. On a map whose
-    # nodes follow a curve, the bound is nearly tight, so few nodes are sorted.
+    # nodes follow a curve, the bound is nearly tight, and the blocks of nodes whose ball is
+    # beyond it (all but a few) are skipped whole.
     kept = k + 1 if k < n_nodes else n_nodes
     first = min(max(guess - kept // 2, 0), n_nodes - kept)
     last = first + kept
-    limit = distances[first]
-    for j in range(first + 1, last):
-        if distances[j] > limit:
-            limit = distances[j]
-    # The k + 1 smallest, ascending; a stable insertion keeps the lowest index first on ties.
-    c = 0
-    for j in range(n_nodes):
-        dist = distances[j]
+    limit = 0.0
+    for j in range(first, last):
+        dist = squared_distance(point, nodes + j * n_dims, n_dims)
         if dist > limit:
+            limit = dist
+    reach = sqrt(limit) + margin
+    # The nodes within the bound, in index order.
+    for b in range((n_nodes + BLOCK - 1) // BLOCK):
+        dist = reach + radii[b]
+        if squared_distance(point, centres + b * n_dims, n_dims) > dist * dist:
             continue
+        for j in range(b * BLOCK, min(b * BLOCK + BLOCK, n_nodes)):
+            dist = squared_distance(point, nodes + j * n_dims, n_dims)
+            if dist <= limit:
+                distances[within] = dist
+                inside[within] = j
+                within += 1
+    # The k + 1 smallest of them, ascending: a stable insertion keeps the lowest index first
+    # on ties.
+    c = 0
+    for t in range(within):
+        dist = distances[t]
         if c < kept:
-            insert(smallest, owner, c, dist, j)
+            insert(smallest, owner, c, dist, inside[t])
             c += 1
-            if c == kept:
-                limit = smallest[kept - 1]
-        elif dist < limit:
-            insert(smallest, owner, kept - 1, dist, j)
-            limit = smallest[kept - 1]
+        elif dist < smallest[kept - 1]:
+            insert(smallest, owner, kept - 1, dist, inside[t])
     for j in range(k):
         candidates[j] = owner[j]
+    inner[0] = sqrt(smallest[2]) if k > 2 else INFINITY
     outside[0] = sqrt(smallest[k]) if k < n_nodes else INFINITY
     return owner[0]
+
+
+cdef void bounding_balls(
+    const double* nodes, Py_ssize_t n_nodes, Py_ssize_t n_dims, double* centres, double* radii
+) noexcept nogil:
+    """For each block of ``BLOCK`` consecutive nodes, the centre of its bounding box and the
+    largest distance of its nodes from that centre."""
+    cdef Py_ssize_t b, j, c, end
+    cdef double low, high, dist
+    for b in range((n_nodes + BLOCK - 1) // BLOCK):
+        end = min(b * BLOCK + BLOCK, n_nodes)
+        for c in range(n_dims):
+            low = high = nodes[b * BLOCK * n_dims + c]
+            for j in range(b * BLOCK + 1, end):
+                low = min(low, nodes[j * n_dims + c])
+                high = max(high, nodes[j * n_dims + c])
+            centres[b * n_dims + c] = 0.5 * (low + high)
+        radii[b] = 0.0
+        for j in range(b * BLOCK, end):
+            dist = sqrt(squared_distance(nodes + j * n_dims, centres + b * n_dims, n_dims))
+            radii[b] = max(radii[b], dist)
+
+
+cdef inline void swap(Py_ssize_t* row, Py_ssize_t a, Py_ssize_t b) noexcept nogil:
+    cdef Py_ssize_t node = row[a]
+    row[a] = row[b]
+    row[b] = node
+
+
+cdef inline Py_ssize_t nearest_candidate(
+    const double* point,
+    const double* nodes,
+    Py_ssize_t n_dims,
+    Py_ssize_t* candidates,
+    Py_ssize_t k,
+    double* best,
+    double* third,
+) noexcept nogil:
+    """The nearest of the ``k`` candidates (the lowest index on ties), moved to the front of
+    ``candidates`` with the runner-up after it; writes its squared distance to ``best`` and
+    the third smallest candidate distance to ``third`` (infinite if k < 3)."""
+    cdef Py_ssize_t c, j, nearest_slot = 0, runner_slot = -1
+    cdef double dist[BUFFER]
+    for c in range(k):
+        dist[c] = squared_distance(point, nodes + candidates[c] * n_dims, n_dims)
+        if dist[c] < dist[nearest_slot] or (
+            dist[c] == dist[nearest_slot] and candidates[c] < candidates[nearest_slot]
+        ):
+            nearest_slot = c
+    best[0] = dist[nearest_slot]
+    third[0] = INFINITY
+    for c in range(k):
+        if c == nearest_slot:
+            continue
+        if runner_slot < 0 or dist[c] < dist[runner_slot]:
+            if runner_slot >= 0:
+                third[0] = dist[runner_slot]
+            runner_slot = c
+        elif dist[c] < third[0]:
+            third[0] = dist[c]
+    j = candidates[nearest_slot]
+    swap(candidates, nearest_slot, 0)
+    if runner_slot >= 0:
+        swap(candidates, nearest_slot if runner_slot == 0 else runner_slot, 1)
+    return j
 
 
 def assign(
     const double[:, ::1] points,
     const double[:, ::1] nodes,
     Py_ssize_t[:, ::1] candidates,
+    double[::1] inner,
     double[::1] outside,
     Py_ssize_t[::1] labels,
-    double largest_shift,
+    const double[::1] shifts,
     double margin,
-    bint rescan_all,
+    bint first,
 ):
     """Write the nearest node of each sample (P, d) among ``nodes`` (M, d) into ``labels`` (P,).
 
-    ``candidates`` (P, k) and ``outside`` (P,) are the bounds' state, updated in place; they
-    are valid for nodes that have moved by at most ``largest_shift`` since the last call. A
-    candidate must beat the bound by ``margin`` (absolute, to absorb rounding) to be accepted
-    without a scan. With ``rescan_all`` every sample is scanned (the first call). Returns the
-    number of samples scanned.
+    ``candidates`` (P, k), ``inner`` (P,) and ``outside`` (P,) are the bounds' state, updated
+    in place; ``shifts`` (M,) are the distances the nodes have moved since the last call. A
+    node must beat a bound by ``margin`` (absolute, to absorb rounding) to be accepted without
+    a scan. On the ``first`` call the state is only written, and ``shifts`` not read. Returns
+    the number of samples scanned.
     """
     cdef Py_ssize_t n_points = points.shape[0], n_dims = points.shape[1]
     cdef Py_ssize_t n_nodes = nodes.shape[0], k = candidates.shape[1]
-    cdef Py_ssize_t i, c, j, dim, nearest = 0, n_scans = 0
-    cdef double dist, diff, best, bound
+    cdef Py_ssize_t exact = 2 if k > 1 else 1
+    cdef Py_ssize_t i, c, j, slot, nearest = 0, origin = -1, n_scans = 0
+    cdef double dist, best, third, bound, step, reach = 0.0, largest_shift = 0.0, inner_shift
     cdef const double* point
-    cdef const double* node
+    cdef const double* node_rows = &nodes[0, 0]
     cdef Py_ssize_t* row
-    cdef double* columns
+    cdef Py_ssize_t n_blocks = (n_nodes + BLOCK - 1) // BLOCK
+    cdef double* centres
+    cdef double* radii
     cdef double* distances
-    if nodes.shape[1] != n_dims:
-        raise ValueError("points and nodes differ in dimension")
+    cdef Py_ssize_t* inside
+    if nodes.shape[1] != n_dims or shifts.shape[0] != n_nodes:
+        raise ValueError("points and nodes differ in dimension, or shifts are not one per node")
     if not 0 < k <= min(MAX_CANDIDATES, n_nodes):
         raise ValueError(f"candidates per sample must be in 1..min({MAX_CANDIDATES}, M)")
-    if not candidates.shape[0] == outside.shape[0] == labels.shape[0] == n_points:
-        raise ValueError("candidates, outside and labels need one row per sample")
+    if not (
+        candidates.shape[0] == inner.shape[0] == outside.shape[0] == labels.shape[0] == n_points
+    ):
+        raise ValueError("candidates, inner, outside and labels need one row per sample")
     if n_points == 0:
         return 0
-    columns = <double*> malloc(n_nodes * n_dims * sizeof(double))
+    centres = <double*> malloc(n_blocks * n_dims * sizeof(double))
+    radii = <double*> malloc(n_blocks * sizeof(double))
     distances = <double*> malloc(n_nodes * sizeof(double))
-    if columns == NULL or distances == NULL:
-        free(columns)
+    inside = <Py_ssize_t*> malloc(n_nodes * sizeof(Py_ssize_t))
+    if centres == NULL or radii == NULL or distances == NULL or inside == NULL:
+        free(centres)
+        free(radii)
         free(distances)
+        free(inside)
         raise MemoryError()
     with nogil:
+        bounding_balls(node_rows, n_nodes, n_dims, centres, radii)
         for j in range(n_nodes):
-            for c in range(n_dims):
-                columns[c * n_nodes + j] = nodes[j, c]
+            if not first and shifts[j] > largest_shift:
+                largest_shift = shifts[j]
         for i in range(n_points):
             point = &points[i, 0]
             row = &candidates[i, 0]
-            if not rescan_all:
+            if not first:
+                # 1. The nearer of the first two candidates.
+                inner_shift = 0.0
+                for c in range(exact, k):
+                    if shifts[row[c]] > inner_shift:
+                        inner_shift = shifts[row[c]]
                 bound = outside[i] - largest_shift
                 best = INFINITY
-                nearest = 0
-                for c in range(k):
-                    j = row[c]
-                    node = &nodes[j, 0]
-                    diff = point[0] - node[0]
-                    dist = diff * diff
-                    for dim in range(1, n_dims):
-                        diff = point[dim] - node[dim]
-                        dist = dist + diff * diff
-                    if dist < best or (dist == best and j < nearest):
+                slot = 0
+                for c in range(exact):
+                    dist = squared_distance(point, node_rows + row[c] * n_dims, n_dims)
+                    if dist < best or (dist == best and row[c] < row[slot]):
                         best = dist
-                        nearest = j
-                if sqrt(best) + margin < bound:
+                        slot = c
+                if sqrt(best) + margin < min(inner[i] - inner_shift, bound):
+                    swap(row, slot, 0)
+                    labels[i] = row[0]
+                    inner[i] = inner[i] - inner_shift
                     outside[i] = bound
+                    continue
+                # 2. The nearest candidate.
+                nearest = nearest_candidate(point, node_rows, n_dims, row, k, &best, &third)
+                if sqrt(best) + margin < bound:
                     labels[i] = nearest
+                    inner[i] = sqrt(third)
+                    outside[i] = bound
                     continue
             elif i > 0:
-                nearest = labels[i - 1]  # samples come in order along each demonstration
+                nearest = labels[i - 1]
+            # 3. The candidates of the last sample scanned.
+            if origin >= 0:
+                step = sqrt(squared_distance(point, &points[origin, 0], n_dims))
+                if step <= reach:
+                    for c in range(k):
+                        row[c] = candidates[origin, c]
+                    nearest = nearest_candidate(point, node_rows, n_dims, row, k, &best, &third)
+                    bound = outside[origin] - step
+                    if sqrt(best) + margin < bound:
+                        labels[i] = nearest
+                        inner[i] = sqrt(third)
+                        outside[i] = bound
+                        continue
+            # 4. A scan.
             labels[i] = scan(
-                point, columns, n_nodes, n_dims, k, nearest, distances, row, &outside[i]
+                point, node_rows, n_nodes, n_dims, centres, radii, margin, k, nearest, distances,
+                inside, row, &inner[i], &outside[i],
             )
             n_scans += 1
-    free(columns)
+            origin = i
+            dist = squared_distance(point, node_rows + labels[i] * n_dims, n_dims)
+            reach = BORROW_SHARE * (outside[i] - sqrt(dist))
+    free(centres)
+    free(radii)
     free(distances)
+    free(inside)
     return n_scans
 
 

@@ -4,11 +4,11 @@ A sample belongs to the node at the smallest Euclidean distance; ties go to the 
 index (distances compared as float64 sums of squared coordinate differences). Nodes without
 samples have empty clusters.
 
-:class:`NodeAssignment` keeps the assignment between EM iterations. Each sample keeps the
-:data:`N_CANDIDATES` nodes that were nearest when it was last scanned and a lower bound on the
-distance to every other node, so while the nodes move little an iteration costs a few
-distances per sample; the compiled kernel :mod:`mcelmap._clustering` does the work. The result
-equals an exhaustive search.
+:class:`NodeAssignment` keeps the assignment between EM iterations. Each sample keeps
+:data:`N_CANDIDATES` candidate nodes (the nearest when it was last scanned) and lower bounds on
+the distance to the other nodes, so while the nodes move little an iteration costs about two
+distances per sample, and samples in order along a demonstration share a scan; the compiled
+kernel :mod:`mcelmap._clustering` does the work. The result equals an exhaustive search.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from mcelmap.demonstrations import DemonstrationSet
 # rounding of distances and of bounds carried over many iterations (about 1e-15 relative).
 _MARGIN = 1e-9
 #: Nodes a sample re-checks every iteration before its bound forces a new scan.
-N_CANDIDATES = 8
+N_CANDIDATES = 12
 
 
 def nearest_nodes(points: np.ndarray, nodes: np.ndarray) -> np.ndarray:
@@ -53,13 +53,15 @@ class NodeAssignment:
         self.n_scans_ = 0
         self._nodes: np.ndarray | None = None
         self._candidates = np.empty((0, 0), dtype=np.intp)
+        self._inner = np.empty(len(self.points))
         self._outside = np.empty(len(self.points))
 
     def copy(self) -> NodeAssignment:
         """An independent assignment with the same state (to warm-start another EM run)."""
         twin = copy.copy(self)
         # The kernel updates only these in place; the rest is replaced, never modified.
-        twin._candidates, twin._outside = self._candidates.copy(), self._outside.copy()
+        twin._candidates = self._candidates.copy()
+        twin._inner, twin._outside = self._inner.copy(), self._outside.copy()
         return twin
 
     def assign(self, nodes: np.ndarray) -> np.ndarray:
@@ -70,14 +72,15 @@ class NodeAssignment:
         if first:
             k = min(N_CANDIDATES, len(nodes))
             self._candidates = np.empty((len(self.points), k), dtype=np.intp)
-            shift = 0.0
+            shifts = np.zeros(len(nodes))
         else:
-            shift = float(np.sqrt(((nodes - self._nodes) ** 2).sum(axis=1)).max())
+            shifts = np.sqrt(((nodes - self._nodes) ** 2).sum(axis=1))
         labels = np.empty(len(self.points), dtype=np.intp)
-        margin = _MARGIN * (self._scale + float(np.abs(nodes).max()) + shift)
+        margin = _MARGIN * (self._scale + float(np.abs(nodes).max()) + float(shifts.max()))
         self.n_scans_ = _clustering.assign(
-            self.points, nodes, self._candidates, self._outside, labels, shift, margin, first
-        )
+            self.points, nodes, self._candidates, self._inner, self._outside, labels, shifts,
+            margin, first,
+        )  # fmt: skip
         self._nodes = nodes.copy()
         return labels
 

@@ -84,9 +84,25 @@ def test_most_samples_keep_their_node_without_a_scan_when_nodes_barely_move():
     nodes = rng.standard_normal((100, 2))
     assignment = NodeAssignment(points)
     assignment.assign(nodes)
-    assert assignment.n_scans_ == len(points)
     assignment.assign(nodes + 1e-4)
     assert assignment.n_scans_ < 0.05 * len(points)
+
+
+def test_samples_in_order_share_scans_on_the_first_call():
+    """A sample near the last one scanned borrows its candidates instead of a scan."""
+    t = np.linspace(0, 1, 2000)
+    points = np.stack([np.cos(3 * t), np.sin(5 * t)], axis=1)
+    nodes = points[::20] + 0.01
+    assignment = NodeAssignment(points)
+    np.testing.assert_array_equal(assignment.assign(nodes), exhaustive(points, nodes))
+    assert assignment.n_scans_ < 0.2 * len(points)
+
+
+def test_a_single_node_takes_every_sample():
+    points = np.random.default_rng(8).standard_normal((50, 2))
+    assignment = NodeAssignment(points)
+    for node in ([[0.0, 0.0]], [[3.0, -1.0]]):
+        np.testing.assert_array_equal(assignment.assign(np.array(node)), np.zeros(50))
 
 
 def test_cluster_statistics_equal_bincount_sums():
