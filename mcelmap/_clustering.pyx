@@ -328,23 +328,43 @@ def accumulate(
     zeroed by the caller, for samples of demonstration ``demo_index`` (P,) at node ``labels``
     (P,), with coordinates (3, P, d). Cluster ``j * M + i`` is node i of demonstration j."""
     cdef Py_ssize_t n_points = labels.shape[0], n_dims = coordinates.shape[2]
-    cdef Py_ssize_t n_clusters = counts.shape[0], i, k, c, key, bad = -1
+    cdef Py_ssize_t n_clusters = counts.shape[0], i, end, t, k, c, key, bad = -1
+    cdef Py_ssize_t source_plane = n_points * n_dims, target_plane = n_clusters * n_dims
+    cdef double total
+    cdef const double* source
+    cdef double* target
     if demo_index.shape[0] != n_points or coordinates.shape[1] != n_points:
         raise ValueError("demo_index, labels and coordinates need one entry per sample")
     if coordinates.shape[0] != 3 or sums.shape[0] != 3 or sums.shape[1] != n_clusters:
         raise ValueError("sums must have shape (3, N * M, d) for coordinates (3, P, d)")
     if sums.shape[2] != n_dims or n_nodes < 1 or n_clusters % n_nodes:
         raise ValueError("sums and coordinates differ in dimension, or N * M is no multiple of M")
+    if n_points == 0:
+        return
+    source = &coordinates[0, 0, 0]
+    target = &sums[0, 0, 0]
     with nogil:
-        for i in range(n_points):
+        i = 0
+        while i < n_points:
             key = demo_index[i] * n_nodes + labels[i]
             if not (0 <= labels[i] < n_nodes and 0 <= key < n_clusters):
                 bad = i
                 break
-            counts[key] += 1.0
+            # A run of samples of one cluster (samples in order along a demonstration come about
+            # T / M to a node): its sums stay in a register, not in memory between two samples,
+            # and still take the samples in order. Counts are integers: adding the run's
+            # length is exact.
+            end = i + 1
+            while end < n_points and labels[end] == labels[i] and demo_index[end] == demo_index[i]:
+                end += 1
+            counts[key] += end - i
             for k in range(3):
                 for c in range(n_dims):
-                    sums[k, key, c] += coordinates[k, i, c]
+                    total = target[k * target_plane + key * n_dims + c]
+                    for t in range(i, end):
+                        total = total + source[k * source_plane + t * n_dims + c]
+                    target[k * target_plane + key * n_dims + c] = total
+            i = end
     if bad >= 0:
         raise ValueError(f"sample {bad} has node {labels[bad]} or demonstration {demo_index[bad]} "
                          f"out of range")

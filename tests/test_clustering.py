@@ -105,11 +105,15 @@ def test_a_single_node_takes_every_sample():
         np.testing.assert_array_equal(assignment.assign(np.array(node)), np.zeros(50))
 
 
-def test_cluster_statistics_equal_bincount_sums():
+@pytest.mark.parametrize("in_runs", [False, True])
+def test_cluster_statistics_equal_bincount_sums(in_runs):
+    """Labels at random, and in runs along each demonstration (as nearest nodes come)."""
     rng = np.random.default_rng(6)
     demos = random_demos(rng, 3, 200, 3)
     data = stack_demonstrations(demos, 25)
     labels = rng.integers(0, 25, size=len(data.points))
+    if in_runs:
+        labels = np.concatenate([np.sort(labels[data.demo_index == j]) for j in range(3)])
     stats = cluster_statistics(data, labels, 25)
     for j in range(3):
         mine = data.demo_index == j
