@@ -101,6 +101,7 @@ class NodeOperators:
         self.bend_band = band_from_sparse(self.rib.T @ self.rib)
         for array in (self.stencils, self.stretch_band, self.bend_band):
             array.flags.writeable = False
+        self._selections: dict[tuple[int, ...], np.ndarray] = {}
 
     def apply(self, x: np.ndarray, coordinates: Sequence[int] = ALL) -> np.ndarray:
         """(k, M, d): ``A_c @ x`` for each coordinate c of ``coordinates`` and x of shape
@@ -132,8 +133,15 @@ class NodeOperators:
         return band
 
     def _stencils(self, coordinates: Sequence[int]) -> np.ndarray:
-        """(3, k, M): sub-, main and super-diagonals of the chosen operators."""
-        return np.moveaxis(self.stencils[list(coordinates)], 1, 0)
+        """(3, k, M): sub-, main and super-diagonals of the chosen operators, read-only (kept
+        per selection: an EM iteration asks for the same few several times)."""
+        key = tuple(int(c) for c in coordinates)
+        selected = self._selections.get(key)
+        if selected is None:
+            selected = np.moveaxis(self.stencils[list(key)], 1, 0)
+            selected.flags.writeable = False
+            self._selections[key] = selected
+        return selected
 
 
 @lru_cache(maxsize=16)
@@ -172,14 +180,20 @@ class ClusteredProblem:
     def band(self, weights: np.ndarray, stretch: float, bend: float) -> np.ndarray:
         """(3, M) band of H for (3,) weights, lambda and mu."""
         return (
-            np.tensordot(weights[self.used], self.grams, axes=1)
-            + stretch * self.stretch_band
-            + bend * self.bend_band
+            self._combine(weights, self.grams) + stretch * self.stretch_band + bend * self.bend_band
         )
 
     def rhs_for(self, weights: np.ndarray) -> np.ndarray:
         """(M, d) b for (3,) weights."""
-        return np.tensordot(weights[self.used], self.rhs, axes=1)
+        return self._combine(weights, self.rhs)
+
+    def _combine(self, weights: np.ndarray, terms: np.ndarray) -> np.ndarray:
+        """sum_c w_c terms[c]: ``np.tensordot(weights[used], terms, axes=1)``, as the same
+        ``np.dot`` of a (1, k) row and a (k, ...) matrix that it makes (hence the same sums),
+        without its bookkeeping, which cost more than the product at these sizes."""
+        k = len(self.used)
+        row = weights[self.used].reshape(1, k)
+        return np.dot(row, terms.reshape(k, -1)).reshape(terms.shape[1:])
 
 
 def _banded_cholesky_solve(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
