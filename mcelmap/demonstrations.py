@@ -24,6 +24,7 @@ from functools import lru_cache
 from typing import Literal
 
 import numpy as np
+import scipy.sparse as sp
 
 from mcelmap.errors import DemonstrationError
 from mcelmap.operators import laplacian_matrix, tangent_matrix
@@ -127,10 +128,16 @@ class DemonstrationSet:
         return self.coordinates.shape[2]
 
 
-@lru_cache(maxsize=32)
-def _differential_operators(n: int):
-    """T and L of an n-sample demonstration (sparse, shared: never modified in place)."""
-    return tangent_matrix(n), laplacian_matrix(n)
+@lru_cache(maxsize=8)
+def _differential_operators(lengths: tuple[int, ...]):
+    """T and L of demonstrations of these lengths, each block-diagonal over their
+    concatenation (sparse, shared: never modified in place). One product over all samples
+    computes every row as each demonstration's own operator would, in a fraction of the time
+    of one product per demonstration."""
+    return (
+        sp.block_diag([tangent_matrix(n) for n in lengths], format="csr"),
+        sp.block_diag([laplacian_matrix(n) for n in lengths], format="csr"),
+    )
 
 
 def stack_demonstrations(
@@ -144,15 +151,16 @@ def stack_demonstrations(
         raise DemonstrationError(
             f"coordinate_scale must be one of {COORDINATE_SCALES}, got {coordinate_scale!r}"
         )
-    blocks = []
-    for demo in demos:
-        n = demo.shape[0]
-        h = (n - 1) / (n_nodes - 1) if coordinate_scale == "per-node" else 1.0
-        tangent, laplacian = _differential_operators(n)
-        blocks.append(np.stack([demo, h * (tangent @ demo), h**2 * (laplacian @ demo)]))
     lengths = tuple(demo.shape[0] for demo in demos)
+    points = np.concatenate(demos)
+    tangent, laplacian = _differential_operators(lengths)
+    coordinates = np.stack([points, tangent @ points, laplacian @ points])
+    if coordinate_scale == "per-node":
+        scales = [(n - 1) / (n_nodes - 1) for n in lengths]
+        coordinates[1] *= np.repeat(scales, lengths)[:, None]
+        coordinates[2] *= np.repeat([h**2 for h in scales], lengths)[:, None]
     return DemonstrationSet(
-        coordinates=np.concatenate(blocks, axis=1),
+        coordinates=coordinates,
         demo_index=np.repeat(np.arange(len(demos)), lengths),
         lengths=lengths,
     )
@@ -160,6 +168,14 @@ def stack_demonstrations(
 
 def resample(curve: np.ndarray, n: int) -> np.ndarray:
     """Resample a (T, d) curve to (n, d) by linear interpolation over normalised sample index."""
-    src = np.linspace(0.0, 1.0, curve.shape[0])
-    dst = np.linspace(0.0, 1.0, n)
+    src, dst = _unit_grid(curve.shape[0]), _unit_grid(n)
     return np.stack([np.interp(dst, src, curve[:, k]) for k in range(curve.shape[1])], axis=1)
+
+
+@lru_cache(maxsize=32)
+def _unit_grid(n: int) -> np.ndarray:
+    """``np.linspace(0, 1, n)``, read-only and shared (a fit resamples every demonstration
+    onto the same two grids)."""
+    grid = np.linspace(0.0, 1.0, n)
+    grid.flags.writeable = False
+    return grid

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 
 from mcelmap import MCElmapError, edge_matrix, laplacian_matrix, rib_matrix, tangent_matrix
+from mcelmap.demonstrations import stack_demonstrations
 from mcelmap.problem import NodeOperators, band_from_sparse, band_matvec, band_to_sparse
 
 
@@ -79,3 +80,22 @@ def test_band_forms_equal_sparse_products(n):
     band = band_from_sparse(band_to_sparse(ops.bend_band))
     np.testing.assert_array_equal(band, ops.bend_band)
     np.testing.assert_allclose(band_matvec(band, x), band_to_sparse(band) @ x)
+
+
+@pytest.mark.parametrize("scale", ["as-printed", "per-node"])
+def test_stacked_coordinates_are_each_demonstrations_own_products(scale):
+    """One block-diagonal product over the concatenation gives, to the bit, each
+    demonstration's own T and L products, scaled by its own h and h**2."""
+    rng = np.random.default_rng(9)
+    demos = [rng.standard_normal((n, 3)) for n in (40, 7, 123)]
+    data = stack_demonstrations(demos, 25, scale)
+    start = 0
+    for demo in demos:
+        n = len(demo)
+        h = (n - 1) / 24 if scale == "per-node" else 1.0
+        block = data.coordinates[:, start : start + n]
+        np.testing.assert_array_equal(block[0], demo)
+        np.testing.assert_array_equal(block[1], h * (tangent_matrix(n) @ demo))
+        np.testing.assert_array_equal(block[2], h**2 * (laplacian_matrix(n) @ demo))
+        start += n
+    np.testing.assert_array_equal(data.demo_index, np.repeat([0, 1, 2], [40, 7, 123]))
