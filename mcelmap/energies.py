@@ -45,14 +45,21 @@ class Energies:
         return {**asdict(self), "total": self.total}
 
 
+# Edges and ribs are np.diff's differences (``a[1:] - a[:-1]``, once or twice) written out:
+# np.diff's argument handling costs more than the subtraction on an EM iteration's map.
+
+
 def edge_energy(nodes: np.ndarray) -> float:
     """||E y||^2 for nodes (M, d)."""
-    return float((np.diff(nodes, axis=0) ** 2).sum())
+    edges = nodes[1:] - nodes[:-1]
+    return float((edges**2).sum())
 
 
 def rib_energy(nodes: np.ndarray) -> float:
     """||R y||^2 for nodes (M, d)."""
-    return float((np.diff(nodes, n=2, axis=0) ** 2).sum())
+    edges = nodes[1:] - nodes[:-1]
+    ribs = edges[1:] - edges[:-1]
+    return float((ribs**2).sum())
 
 
 def node_coordinates(ops: NodeOperators, nodes: np.ndarray) -> np.ndarray:
