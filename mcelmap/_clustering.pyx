@@ -28,6 +28,7 @@ sums over all nodes.
 ``numpy.bincount`` with weights would, in one pass.
 """
 
+from libc.limits cimport INT_MAX
 from libc.math cimport INFINITY, sqrt
 from libc.stdlib cimport free, malloc
 
@@ -80,7 +81,7 @@ cdef Py_ssize_t scan(
     Py_ssize_t guess,
     double* distances,
     Py_ssize_t* inside,
-    Py_ssize_t* candidates,
+    int* candidates,
     double* inner,
     double* outside,
 ) noexcept nogil:
@@ -127,7 +128,7 @@ cdef Py_ssize_t scan(
         elif dist < smallest[kept - 1]:
             insert(smallest, owner, kept - 1, dist, inside[t])
     for j in range(k):
-        candidates[j] = owner[j]
+        candidates[j] = <int> owner[j]
     inner[0] = sqrt(smallest[2]) if k > 2 else INFINITY
     outside[0] = sqrt(smallest[k]) if k < n_nodes else INFINITY
     return owner[0]
@@ -154,8 +155,8 @@ cdef void bounding_balls(
             radii[b] = max(radii[b], dist)
 
 
-cdef inline void swap(Py_ssize_t* row, Py_ssize_t a, Py_ssize_t b) noexcept nogil:
-    cdef Py_ssize_t node = row[a]
+cdef inline void swap(int* row, Py_ssize_t a, Py_ssize_t b) noexcept nogil:
+    cdef int node = row[a]
     row[a] = row[b]
     row[b] = node
 
@@ -164,7 +165,7 @@ cdef inline Py_ssize_t nearest_candidate(
     const double* point,
     const double* nodes,
     Py_ssize_t n_dims,
-    Py_ssize_t* candidates,
+    int* candidates,
     Py_ssize_t k,
     double* best,
     double* third,
@@ -201,7 +202,7 @@ cdef inline Py_ssize_t nearest_candidate(
 def assign(
     const double[:, ::1] points,
     const double[:, ::1] nodes,
-    Py_ssize_t[:, ::1] candidates,
+    int[:, ::1] candidates,
     double[::1] inner,
     double[::1] outside,
     Py_ssize_t[::1] labels,
@@ -211,11 +212,11 @@ def assign(
 ):
     """Write the nearest node of each sample (P, d) among ``nodes`` (M, d) into ``labels`` (P,).
 
-    ``candidates`` (P, k), ``inner`` (P,) and ``outside`` (P,) are the bounds' state, updated
-    in place; ``shifts`` (M,) are the distances the nodes have moved since the last call. A
-    node must beat a bound by ``margin`` (absolute, to absorb rounding) to be accepted without
-    a scan. On the ``first`` call the state is only written, and ``shifts`` not read. Returns
-    the number of samples scanned.
+    ``candidates`` (P, k) C ints, ``inner`` (P,) and ``outside`` (P,) are the bounds' state,
+    updated in place; ``shifts`` (M,) are the distances the nodes have moved since the last
+    call. A node must beat a bound by ``margin`` (absolute, to absorb rounding) to be accepted
+    without a scan. On the ``first`` call the state is only written, and ``shifts`` not read.
+    Returns the number of samples scanned.
     """
     cdef Py_ssize_t n_points = points.shape[0], n_dims = points.shape[1]
     cdef Py_ssize_t n_nodes = nodes.shape[0], k = candidates.shape[1]
@@ -224,7 +225,7 @@ def assign(
     cdef double dist, best, third, bound, step, reach = 0.0, largest_shift = 0.0, inner_shift
     cdef const double* point
     cdef const double* node_rows = &nodes[0, 0]
-    cdef Py_ssize_t* row
+    cdef int* row
     cdef Py_ssize_t n_blocks = (n_nodes + BLOCK - 1) // BLOCK
     cdef double* centres
     cdef double* radii
@@ -234,6 +235,8 @@ def assign(
         raise ValueError("points and nodes differ in dimension, or shifts are not one per node")
     if not 0 < k <= min(MAX_CANDIDATES, n_nodes):
         raise ValueError(f"candidates per sample must be in 1..min({MAX_CANDIDATES}, M)")
+    if n_nodes > INT_MAX:
+        raise ValueError(f"candidates are C ints: at most {INT_MAX} nodes")
     if not (
         candidates.shape[0] == inner.shape[0] == outside.shape[0] == labels.shape[0] == n_points
     ):

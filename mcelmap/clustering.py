@@ -52,7 +52,7 @@ class NodeAssignment:
         self._scale = float(np.abs(self.points).max(initial=0.0))
         self.n_scans_ = 0
         self._nodes: np.ndarray | None = None
-        self._candidates = np.empty((0, 0), dtype=np.intp)
+        self._candidates = np.empty((0, 0), dtype=np.intc)
         self._inner = np.empty(len(self.points))
         self._outside = np.empty(len(self.points))
 
@@ -71,7 +71,7 @@ class NodeAssignment:
         first = self._nodes is None or self._nodes.shape != nodes.shape
         if first:
             k = min(N_CANDIDATES, len(nodes))
-            self._candidates = np.empty((len(self.points), k), dtype=np.intp)
+            self._candidates = np.empty((len(self.points), k), dtype=np.intc)
             shifts = np.zeros(len(nodes))
         else:
             shifts = np.sqrt(((nodes - self._nodes) ** 2).sum(axis=1))
