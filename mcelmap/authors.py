@@ -345,10 +345,7 @@ class AuthorsMCElmap:
         history: list[AuthorsIterationRecord] = []
         for iteration in range(1, self.n_iter + 1):
             record, problem = self._setup(iteration, nodes, assignment, ops, smoothing)
-            nodes = solver.solve(
-                problem.band(record.weights, record.stretch, record.bend),
-                problem.rhs_for(record.weights),
-            )
+            nodes = problem.solve(solver, record.weights, record.stretch, record.bend)
             history.append(record)
         final = (
             self._setup(self.n_iter + 1, nodes, assignment, ops, smoothing)[0]

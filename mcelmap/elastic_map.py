@@ -22,9 +22,8 @@ from mcelmap.energies import (
     Energies,
     approximation_residuals,
     demonstration_residuals,
-    edge_energy,
     energies,
-    rib_energy,
+    smoothing_energies,
 )
 from mcelmap.errors import ConfigurationError, NotFittedError, SingularSystemError
 from mcelmap.problem import (
@@ -316,10 +315,7 @@ class MCElmap:
         if self.weighting == "authors":
             return self._authors.reproduce(constraints)
         cons = compile_constraints(constraints, self.n_nodes, self.n_features_in_)
-        return make_solver(cons).solve(
-            self._problem.band(self.weights_, self.stretch_, self.bend_),
-            self._problem.rhs_for(self.weights_),
-        )
+        return self._problem.solve(make_solver(cons), self.weights_, self.stretch_, self.bend_)
 
     def _fit_authors(
         self, demos: Sequence[np.ndarray] | np.ndarray, constraints: Iterable[AnyConstraint] | None
@@ -368,10 +364,7 @@ class MCElmap:
         betas = scaling_factors(demonstration_residuals(self._ops, stats, settled.nodes))
         chosen = self._tune_validated(betas, stats)
         problem = ClusteredProblem(self._ops, stats)
-        nodes = make_solver(cons).solve(
-            problem.band(chosen.weights, chosen.stretch, chosen.bend),
-            problem.rhs_for(chosen.weights),
-        )
+        nodes = problem.solve(make_solver(cons), chosen.weights, chosen.stretch, chosen.bend)
         record = IterationRecord(
             iteration=len(settled.history) + 1,
             energies=energies(self._ops, stats, nodes, chosen.weights, chosen.stretch, chosen.bend),
@@ -412,10 +405,7 @@ class MCElmap:
             if fixed is None:
                 betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
             hyper = self._tune(betas, problem, stats, nodes, solver, hyper)
-            nodes = solver.solve(
-                problem.band(hyper.weights, hyper.stretch, hyper.bend),
-                problem.rhs_for(hyper.weights),
-            )
+            nodes = problem.solve(solver, hyper.weights, hyper.stretch, hyper.bend)
             new_labels = assignment.assign(nodes)
             reassigned = int(np.count_nonzero(new_labels != labels))
             history.append(
@@ -483,9 +473,7 @@ class MCElmap:
             terms = previous.smoothing_terms
         else:
             terms = _SmoothingTerms(
-                approximation_residuals(self._ops, stats, nodes),
-                edge_energy(nodes),
-                rib_energy(nodes),
+                approximation_residuals(self._ops, stats, nodes), *smoothing_energies(nodes)
             )
         gains = (float(self.stretch_gain), float(self.bend_gain))
 
@@ -509,9 +497,9 @@ class MCElmap:
                 weights = weights_from_alphas(alphas, betas)
                 stretch, bend = smoothing(weights)
                 try:
-                    y = solver.solve(problem.band(weights, stretch, bend), problem.rhs_for(weights))
+                    y = problem.solve(solver, weights, stretch, bend)
                 except SingularSystemError:
-                    # alpha_X = 0 with nothing pinned leaves the map's position free: no map.
+                    # A singular candidate (alpha_X = 0 with nothing pinned) has no map.
                     return np.inf
                 return float(a @ (y * y).sum(axis=1) - 2.0 * (c * y).sum())
 
@@ -535,9 +523,7 @@ class MCElmap:
         )
         weights = weights_from_alphas(search.alphas, betas)
         terms = _SmoothingTerms(
-            approximation_residuals(self._ops, stats, reference),
-            edge_energy(reference),
-            rib_energy(reference),
+            approximation_residuals(self._ops, stats, reference), *smoothing_energies(reference)
         )
         gains = (search.gain, search.gain)
         stretch, bend = self._smoothing(weights, terms, gains)

@@ -55,6 +55,27 @@ def rib_energy(nodes: np.ndarray) -> float:
     return float((np.diff(nodes, n=2, axis=0) ** 2).sum())
 
 
+#: How large, in units of eps * max|y|, the root-mean-square first or second difference of
+#: a map may be and still be a rounding error of zero. An exactly straight, evenly spaced map
+#: (a ``np.linspace`` demonstration, resampled and averaged into initial nodes) has rms
+#: second differences of up to 1.5 eps max|y| (measured on 300 random lines), not 0.
+ROUNDING_DIFFERENCES = 16.0
+
+
+def smoothing_energies(nodes: np.ndarray) -> tuple[float, float]:
+    """||E y||^2 and ||R y||^2 for eqs. (calc-lambda), (calc-mu), each set to 0 where it is a
+    rounding error of 0 (rms difference below ``ROUNDING_DIFFERENCES`` eps max|y|).
+
+    Those equations divide by these energies: a straight map's rounding-error ||R y||^2 of
+    1e-30 made mu 1e30, which drowns the data terms of the M-step and collapses the map
+    onto a point. At 0, :func:`mcelmap.tuning.smoothing_coefficients` falls back to the gain.
+    """
+    negligible = nodes.size * (ROUNDING_DIFFERENCES * np.finfo(np.float64).eps) ** 2
+    negligible *= float(np.abs(nodes).max()) ** 2
+    edge, rib = edge_energy(nodes), rib_energy(nodes)
+    return (edge if edge > negligible else 0.0), (rib if rib > negligible else 0.0)
+
+
 def node_coordinates(ops: NodeOperators, nodes: np.ndarray) -> np.ndarray:
     """(3, M, d): the map in Cartesian, tangent and Laplacian coordinates."""
     return ops.apply(nodes)

@@ -25,8 +25,9 @@ class InfeasibleConstraintsError(ConstraintError):
 
 
 class SingularSystemError(MCElmapError):
-    """The M-step has no unique solution (e.g. w_X = 0 with nothing pinning the map's position,
-    or nodes without data that no stretching or bending ties to the rest)."""
+    """The M-step has no unique solution: w_X = 0 with nothing pinning the map's position,
+    nodes without data that no stretching or bending ties to the rest, or lambda and mu so
+    large that the data terms are lost in rounding; the message says which."""
 
 
 class ConfigurationError(MCElmapError):

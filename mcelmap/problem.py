@@ -181,16 +181,70 @@ class ClusteredProblem:
         """(M, d) b for (3,) weights."""
         return np.tensordot(weights[self.used], self.rhs, axes=1)
 
+    def solve(
+        self,
+        solver: EqualitySolver | ConicSolver,
+        weights: np.ndarray,
+        stretch: float,
+        bend: float,
+    ) -> np.ndarray:
+        """The M-step's map (M, d) for (3,) weights, lambda and mu under ``solver``'s
+        constraints.
+
+        Raises
+        ------
+        SingularSystemError
+            H is singular; the message says why and what to do, with the weights, lambda
+            and mu.
+        """
+        free_dims = np.flatnonzero(~solver.constraints.pinned.any(axis=0))
+        if weights[0] == 0 and free_dims.size:
+            # Every operator maps a constant shift to 0, so H is exactly singular, yet
+            # rounding can let the Cholesky through with an arbitrary position: refuse.
+            cause = (
+                f"w_X = 0 and no constraint pins a node in dimension(s) {free_dims.tolist()}, "
+                f"so nothing fixes the map's position; use w_X > 0 or pin a node"
+            )
+        else:
+            try:
+                return solver.solve(self.band(weights, stretch, bend), self.rhs_for(weights))
+            except SingularSystemError:
+                cause = self._singular_cause(weights, stretch, bend)
+        raise SingularSystemError(
+            f"the M-step system has no unique solution: {cause} (w_X, w_T, w_L = "
+            f"{np.round(weights, 6).tolist()}, lambda = {stretch:.3g}, mu = {bend:.3g})"
+        )
+
+    def _singular_cause(self, weights: np.ndarray, stretch: float, bend: float) -> str:
+        """Why H is not positive definite though w_X > 0 or the position is pinned."""
+        empty = np.flatnonzero(self.stats.counts == 0)
+        if empty.size and stretch == 0 and bend == 0:
+            return (
+                f"{empty.size} node(s) (first {int(empty[0])}) have no samples and lambda = mu "
+                f"= 0 tie them to nothing; use stretch > 0 or bend > 0, or fewer nodes"
+            )
+        data = float(np.tensordot(weights[self.used], self.grams, axes=1)[2].max())
+        smoothing = float((stretch * self.stretch_band[2] + bend * self.bend_band[2]).max())
+        if smoothing * np.finfo(np.float64).eps >= data:
+            return (
+                f"lambda and mu outweigh the data terms by {smoothing / data:.1e}, beyond the "
+                f"1 / eps = 4.5e15 that float64 resolves, so the data are lost in rounding "
+                f"(smoothing_update='every-iteration' can grow mu so); use "
+                f"smoothing_update='initial', smaller gains or fixed stretch and bend"
+            )
+        return (
+            "H is not positive definite to working precision; use w_X > 0, stretch > 0 or "
+            "bend > 0, or fewer nodes"
+        )
+
 
 def _banded_cholesky_solve(band: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     _, x, info = lapack.dpbsv(band, rhs, lower=0)
     if info != 0:
         if info > 0:
+            # ClusteredProblem.solve adds the cause, which needs the terms the band sums.
             raise SingularSystemError(
-                "the M-step system is singular (no unique map): either w_X = 0 and no constraint "
-                "fixes the map's position, or some nodes have no data and no stretching / "
-                "bending ties them; use w_X > 0, pin a node, stretch > 0 or bend > 0, or fewer "
-                "nodes"
+                f"the M-step system is singular: leading minor {info} of H is not positive"
             )
         raise MCElmapError(f"LAPACK dpbsv rejected argument {-info}")
     return x

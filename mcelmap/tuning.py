@@ -53,8 +53,10 @@ def smoothing_coefficients(
 
     ``residuals`` are the (3,) unweighted approximation residuals at the current map, so
     ``weights @ residuals`` is u_X + u_T + u_L; ``edge_energy`` and ``rib_energy`` are
-    ||E y||^2 and ||R y||^2. Where a ratio is undefined (the map fits the data exactly, or its
-    nodes coincide) the gains themselves are used as lambda and mu.
+    ||E y||^2 and ||R y||^2 (:func:`mcelmap.energies.smoothing_energies`: 0 when a rounding
+    error of 0). Where a ratio is undefined (the map fits the data exactly, its nodes coincide,
+    or for mu they lie evenly spaced on a straight line) the gains themselves are used as
+    lambda and mu.
     """
     approximation = float(weights @ residuals)
     if approximation > 0 and edge_energy > 0:

@@ -58,6 +58,7 @@ import numpy as np
 
 from mcelmap import _banded
 from mcelmap.clustering import ClusterStatistics
+from mcelmap.energies import smoothing_energies
 from mcelmap.problem import NodeOperators
 from mcelmap.tuning import LATTICE_DIRECTIONS, simplex_grid
 
@@ -156,8 +157,7 @@ class HeldOutProblems:
         coords = ops.apply(reference)  # (3, M, d)
         diff = train_counts[None, :, :, None] * coords[:, None] - train_sums  # (3, N, M, d)
         self.residuals = (diff**2).sum(axis=(2, 3)).T  # (N, 3) u_k of each held-out model
-        self.edge = float((np.diff(reference, axis=0) ** 2).sum())
-        self.rib = float((np.diff(reference, n=2, axis=0) ** 2).sum())
+        self.edge, self.rib = smoothing_energies(reference)
         self.ends = ends
         self.counts = counts  # (N, M): the scored demonstration's own share of each cluster
         self.sums = sums[0]  # (N, M, d)

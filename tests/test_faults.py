@@ -1,0 +1,65 @@
+"""What a run guarantees: each test is one guarantee of the library or the jobs (issue 10)."""
+
+import numpy as np
+import pytest
+
+from mcelmap import WEIGHTINGS, Constraint, MCElmap, SingularSystemError
+
+# ------------------------------------------------------------------------------------------
+# Library: bad input and failed fits
+# ------------------------------------------------------------------------------------------
+
+_T = np.linspace(0.0, 1.0, 200)
+STRAIGHT = {
+    "3-D linspace": [np.stack([_T, 2 * _T, -_T], axis=1)],
+    "1-D linspace": [np.linspace(-3.0, 5.0, 200)],
+    "3 samples": [np.array([[0.0, 0.0], [0.5, 0.5], [1.0, 1.0]])],
+    "two parallel lines": [np.stack([_T, _T], axis=1), np.stack([_T, _T + 0.01], axis=1)],
+}
+
+
+def _positions_along(path: np.ndarray, start: np.ndarray, goal: np.ndarray):
+    """Each node's position along start -> goal (0 at start, 1 at goal) and its distance
+    from that line, both in units of the line's length."""
+    length = np.linalg.norm(goal - start)
+    offset = (path - start) / length
+    along = offset @ ((goal - start) / length)
+    return along, np.linalg.norm(offset - along[:, None] * (goal - start) / length, axis=1)
+
+
+@pytest.mark.filterwarnings("ignore::mcelmap.SingleDemonstrationWarning")
+@pytest.mark.parametrize("case", STRAIGHT)
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
+def test_straight_demonstrations_give_a_straight_map(weighting, case):
+    # A straight line has a bending energy of 0, up to rounding (1e-30): eq. (calc-mu)
+    # divided by it and made mu 1e30, which collapsed the map onto a point or made the
+    # M-step singular.
+    demos = STRAIGHT[case]
+    first = demos[0].reshape(len(demos[0]), -1)
+    start, goal = first[0], first[-1]
+    model = MCElmap(n_nodes=20, weighting=weighting).fit(demos)
+    path = model.reproduce([Constraint(0, start), Constraint(-1, goal)])
+    along, off = _positions_along(path, start, goal)
+    spread = 0.011  # the two parallel lines are 0.01 apart
+    assert off.max() < (spread if len(demos) > 1 else 1e-12)
+    assert np.all(np.diff(along) > 0), "the nodes run from start to goal in order"
+    assert np.diff(along).max() < 2 * (1 / 19), "no node is more than twice the even spacing"
+    if weighting != "authors":  # whose every-iteration smoothing contracts an unpinned map
+        along, off = _positions_along(model.nodes_, start, goal)
+        assert off.max() < (spread if len(demos) > 1 else 1e-12)
+        assert np.ptp(along) > 0.25, "the fitted map spans the line, not a point of it"
+
+
+def test_a_singular_m_step_names_its_actual_cause():
+    curve = np.stack([_T, _T**2], axis=1)
+    with pytest.raises(SingularSystemError, match=r"w_X = 0 and no constraint pins a node"):
+        MCElmap(n_nodes=10, weighting=(0.0, 1.0, 1.0)).fit([curve])
+    with pytest.raises(SingularSystemError, match=r"have no samples and lambda = mu = 0") as info:
+        MCElmap(n_nodes=100, weighting="cartesian", stretch=0, bend=0).fit([curve[:20]])
+    assert "w_X = 0" not in str(info.value)
+    # Re-tuned at every iteration, mu grows as the map straightens until the data terms
+    # are below the rounding of H.
+    line = np.linspace([0.0, 0.0, 0.0], [1.0, 2.0, -1.0], 1000)
+    with pytest.raises(SingularSystemError, match=r"outweigh the data terms") as info:
+        MCElmap(n_nodes=20, weighting="uniform", smoothing_update="every-iteration").fit([line])
+    assert "w_X = 0" not in str(info.value)
