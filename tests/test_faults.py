@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
-from mcelmap import WEIGHTINGS, Constraint, MCElmap, SingularSystemError
+from mcelmap import WEIGHTINGS, Constraint, DemonstrationError, MCElmap, SingularSystemError
+from mcelmap.baselines import METHODS, make_method
 
 # ------------------------------------------------------------------------------------------
 # Library: bad input and failed fits
 # ------------------------------------------------------------------------------------------
 
+BASELINES = ("mccb", "lte", "dmp", "promp")  # dmp and promp when movement_primitives is there
 _T = np.linspace(0.0, 1.0, 200)
 STRAIGHT = {
     "3-D linspace": [np.stack([_T, 2 * _T, -_T], axis=1)],
@@ -48,6 +50,25 @@ def test_straight_demonstrations_give_a_straight_map(weighting, case):
         along, off = _positions_along(model.nodes_, start, goal)
         assert off.max() < (spread if len(demos) > 1 else 1e-12)
         assert np.ptp(along) > 0.25, "the fitted map spans the line, not a point of it"
+
+
+@pytest.mark.parametrize("case", STRAIGHT)
+@pytest.mark.parametrize("name", [name for name in METHODS if name in BASELINES])
+def test_baselines_on_straight_demonstrations_give_a_straight_path_or_say_why_not(name, case):
+    demos = STRAIGHT[case]
+    first = demos[0].reshape(len(demos[0]), -1)
+    start, goal = first[0], first[-1]
+    model = make_method(name, n_nodes=20)
+    if name == "mccb" and len(demos) == 1:
+        # Its scaling divides by each space's mean cost, which a line's gradient and
+        # Laplacian GMRs match to rounding error (the GMM fit itself raised LinAlgError).
+        with pytest.raises(DemonstrationError, match=r"gradient GMR to rounding error"):
+            model.fit(demos)
+        return
+    path = model.fit(demos).reproduce([Constraint(0, start), Constraint(-1, goal)])
+    along, off = _positions_along(path, start, goal)
+    assert off.max() < (0.011 if len(demos) > 1 else 1e-8)  # ProMP holds the line to 1e-9
+    assert along[0] == pytest.approx(0.0, abs=1e-12) and along[-1] == pytest.approx(1, abs=0.01)
 
 
 def test_a_singular_m_step_names_its_actual_cause():

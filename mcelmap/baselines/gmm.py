@@ -15,8 +15,9 @@ It follows Calinon's GMM-GMR toolbox, which the MCCB authors' MATLAB code calls:
 
 Regularisation: the toolbox adds 1e-5 * I, which depends on the units of each variable. Here
 ``reg_covar * diag(v)`` is added, with ``v`` the variance of each variable over all the data
-(a variable with zero variance takes the largest variance of the others, or 1 if all are
-constant), so the regularisation is 1e-6 of each variable's own spread by default.
+(a variable with zero variance, or none beyond its rounding error, takes the largest variance
+of the others, or 1 if all are constant), so the regularisation is 1e-6 of each variable's own
+spread by default.
 """
 
 from __future__ import annotations
@@ -52,11 +53,20 @@ class GaussianMixture:
     log_likelihood: float
 
 
-def regularisation(data: np.ndarray, reg_covar: float) -> np.ndarray:
-    """(D, D) the diagonal matrix added to every covariance (see the module docstring)."""
+def regularisation(
+    data: np.ndarray, reg_covar: float, noise: float | np.ndarray = 0.0
+) -> np.ndarray:
+    """(D, D) the diagonal matrix added to every covariance (see the module docstring).
+
+    A variable whose standard deviation is at most its ``noise`` (scalar or (D,): the
+    rounding error it carries) counts as having zero variance: a straight demonstration's
+    gradient varies by 1e-16 of its coordinates, and 1e-6 of that variance left its
+    covariance singular.
+    """
     var = data.var(axis=0)
-    top = var.max()
-    scale = np.where(var > 0, var, top if top > 0 else 1.0)
+    varies = var > np.square(noise)
+    top = var[varies].max(initial=0.0)
+    scale = np.where(varies, var, top if top > 0 else 1.0)
     return np.diag(reg_covar * scale)
 
 
@@ -114,18 +124,20 @@ def fit_gmm(
     tol: float = 1e-10,
     max_iter: int = 500,
     seed: int = 0,
+    noise: float | np.ndarray = 0.0,
 ) -> GaussianMixture:
     """Fit a K-component full-covariance GMM to ``data`` (N, D) by EM from k-means++.
 
-    Deterministic for a given ``seed``. Raises :class:`ConfigurationError` when there are
-    fewer samples than components.
+    Deterministic for a given ``seed``. ``noise`` is the rounding error of each variable
+    (:func:`regularisation`). Raises :class:`ConfigurationError` when there are fewer
+    samples than components.
     """
     n, _ = data.shape
     if n < n_components:
         raise ConfigurationError(
             f"a GMM of {n_components} components needs at least as many samples, got {n}"
         )
-    reg = regularisation(data, reg_covar)
+    reg = regularisation(data, reg_covar, noise)
     labels, _ = kmeans(data, n_components, np.random.default_rng(seed))
     resp = np.zeros((n, n_components))
     resp[np.arange(n), labels] = 1.0

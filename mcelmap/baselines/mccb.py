@@ -61,6 +61,7 @@ from mcelmap.baselines.alignment import align_to_reference, moving_average
 from mcelmap.baselines.gmm import GaussianMixture, fit_gmm, gmr
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import resample, validate_demonstrations
+from mcelmap.energies import ROUNDING_DIFFERENCES
 from mcelmap.errors import ConfigurationError, DemonstrationError, SingularSystemError
 
 SPACES: tuple[str, ...] = ("position", "gradient", "laplacian")
@@ -117,6 +118,11 @@ class CoordinateModel:
         z = np.einsum("rij,nrj->nri", self.factors, residual)
         return (z * z).sum(axis=(1, 2))
 
+    def rounding_cost(self, noise: float) -> float:
+        """The most that coordinates off by ``noise`` each (rounding) add to :meth:`cost`:
+        ``sum_t ||R_k(t)||_F^2 d noise^2``."""
+        return float((self.factors**2).sum() * self.means.shape[1] * noise**2)
+
     def quadratic(self) -> tuple[np.ndarray, np.ndarray, float]:
         """``(H, g, c)`` with ``c_k(y) = x^T H x - 2 g^T x + c`` for ``x = y.reshape(-1)``.
 
@@ -138,7 +144,10 @@ def _fit_space(
     tol: float,
     max_iter: int,
     seed: int,
+    noise: float,
 ) -> CoordinateModel:
+    """The GMM / GMR encoding of ``demos`` (N, M, d) in one space; ``noise`` is the rounding
+    error of a coordinate (:func:`coordinate_noise`)."""
     n, m, d = demos.shape
     rows = operator.shape[0]
     coords = (operator @ demos.transpose(1, 0, 2).reshape(m, n * d)).reshape(rows, n, d)
@@ -152,7 +161,15 @@ def _fit_space(
             f"the {name} space has {n} demonstration(s) x {rows} samples; use more nodes or "
             f"fewer components"
         )
-    model = fit_gmm(data, n_components, reg_covar=reg_covar, tol=tol, max_iter=max_iter, seed=seed)
+    model = fit_gmm(
+        data,
+        n_components,
+        reg_covar=reg_covar,
+        tol=tol,
+        max_iter=max_iter,
+        seed=seed,
+        noise=np.array([0.0, *np.full(d, noise)]),  # time is exact
+    )
     means, covariances = gmr(model, time)
     try:
         factors = np.linalg.cholesky(np.linalg.inv(covariances)).transpose(0, 2, 1)
@@ -161,6 +178,13 @@ def _fit_space(
             f"MCCB: the GMR covariance of the {name} space is not positive definite: {exc}"
         ) from exc
     return CoordinateModel(name, operator, model, means, covariances, factors)
+
+
+def coordinate_noise(demos: np.ndarray) -> float:
+    """The rounding error of the coordinates of ``demos`` (N, M, d): differences of positions
+    up to max|demos| (on straight lines their gradients vary by at most 0.8 eps max|demos|,
+    measured), so the threshold below which a spread is no spread."""
+    return float(ROUNDING_DIFFERENCES * np.finfo(np.float64).eps * np.abs(demos).max())
 
 
 class MCCB:
@@ -265,6 +289,7 @@ class MCCB:
         demos = validate_demonstrations(demos)
         self.n_features_in_ = demos[0].shape[1]
         self.demos_ = self._preprocess(demos)
+        noise = coordinate_noise(self.demos_)
         self.spaces_ = tuple(
             _fit_space(
                 name,
@@ -275,6 +300,7 @@ class MCCB:
                 float(self.gmm_tol),
                 int(self.gmm_max_iter),
                 int(self.seed),
+                noise,
             )
             for name, op in zip(SPACES, mccb_operators(self.n_nodes), strict=True)
         )
@@ -282,11 +308,14 @@ class MCCB:
         self.covariances_ = tuple(s.covariances for s in self.spaces_)
         self.factors_ = tuple(s.factors for s in self.spaces_)
         mean_costs = np.array([s.cost(self.demos_).mean() for s in self.spaces_])
-        if not (mean_costs > 0).all():
-            space = SPACES[int(np.argmin(mean_costs))]
+        rounding = np.array([s.rounding_cost(noise) for s in self.spaces_])
+        if not (mean_costs > rounding).all():
+            k = int(np.argmax(mean_costs <= rounding))
             raise DemonstrationError(
-                f"MCCB: the demonstrations match their {space} GMR exactly (cost 0), so its "
-                f"scaling factor is undefined"
+                f"MCCB: the demonstrations match their {SPACES[k]} GMR to rounding error (mean "
+                f"cost {mean_costs[k]:.2g}, rounding alone {rounding[k]:.2g}), so its scaling "
+                f"factor is undefined; a straight, evenly sampled demonstration does this: use "
+                f"another method (e.g. 'cartesian' or 'lte') for it"
             )
         self.scales_ = mean_costs / mean_costs.sum()
         quads = [s.quadratic() for s in self.spaces_]
