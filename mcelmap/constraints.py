@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mcelmap.demonstrations import MAX_ABS_COORDINATE
 from mcelmap.errors import ConstraintError, InfeasibleConstraintsError
 
 
@@ -129,9 +130,15 @@ def _node(index: int, n_nodes: int, what: str) -> int:
     return int(index) % n_nodes
 
 
-def _finite(arr: np.ndarray, what: str) -> np.ndarray:
+def _representable(arr: np.ndarray, what: str) -> np.ndarray:
+    """``arr`` if finite and within the demonstrations' bound, else ConstraintError."""
     if not np.isfinite(arr).all():
         raise ConstraintError(f"{what} has a non-finite value: {arr}")
+    if (np.abs(arr) > MAX_ABS_COORDINATE).any():
+        raise ConstraintError(
+            f"{what} has a value beyond +-{MAX_ABS_COORDINATE:.0e} ({arr}), whose square "
+            f"float64 cannot hold in the fit's sums; express the data in larger units"
+        )
     return arr
 
 
@@ -177,7 +184,9 @@ def compile_constraints(
             dims = dims % n_dims
             if len(set(dims.tolist())) != dims.size:
                 raise ConstraintError(f"{what}: dims {con.dims} repeat a dimension")
-            point = _finite(_vector(con.point, dims.size, f"{what}: point"), f"{what}: point")
+            point = _representable(
+                _vector(con.point, dims.size, f"{what}: point"), f"{what}: point"
+            )
             clash = out.pinned[node, dims] & (out.values[node, dims] != point)
             if clash.any():
                 dim = int(dims[clash][0])
@@ -189,15 +198,19 @@ def compile_constraints(
             out.values[node, dims] = point
         elif isinstance(con, BallConstraint):
             node = _node(con.index, n_nodes, what)
-            center = _finite(_vector(con.center, n_dims, f"{what}: center"), f"{what}: center")
+            center = _representable(
+                _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
+            )
             radius = float(con.radius)
             if not np.isfinite(radius) or radius < 0:
                 raise ConstraintError(f"{what}: radius must be finite and >= 0, got {con.radius}")
             out.balls.append((node, center, radius))
         elif isinstance(con, BoxConstraint):
             node = _node(con.index, n_nodes, what)
-            center = _finite(_vector(con.center, n_dims, f"{what}: center"), f"{what}: center")
-            half = _finite(
+            center = _representable(
+                _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
+            )
+            half = _representable(
                 _vector(con.half_width, n_dims, f"{what}: half_width"), f"{what}: half_width"
             )
             if (half < 0).any():

@@ -31,6 +31,12 @@ from mcelmap.operators import laplacian_matrix, tangent_matrix
 CoordinateScale = Literal["as-printed", "per-node"]
 COORDINATE_SCALES: tuple[str, ...] = ("as-printed", "per-node")
 MIN_SAMPLES = 3
+#: Largest |coordinate| accepted. The fit squares coordinates and multiplies them by cluster
+#: sizes: its largest intermediate values, the approximation residuals, are about
+#: (P max|x|)^2 M d for P samples, M nodes and d dimensions, finite (below 1.8e308) while
+#: max|x| < 1.3e154 / (P sqrt(M d)). 1e100 keeps them finite for any P sqrt(M d) up to 1e54;
+#: at 1e200 a single squared distance overflows and the map came out all NaN.
+MAX_ABS_COORDINATE = 1e100
 
 
 def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np.ndarray]:
@@ -43,7 +49,8 @@ def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np
     ------
     DemonstrationError
         No demonstrations, a non-numeric or mis-shaped one, mismatched d, fewer than 3
-        samples, or NaN / inf values (the message names the demonstration and sample).
+        samples, NaN / inf values, or values beyond +-``MAX_ABS_COORDINATE`` (1e100), whose
+        squares the fit cannot represent (the message names the demonstration and sample).
     """
     if isinstance(demos, np.ndarray):
         if demos.ndim == 2:
@@ -90,6 +97,14 @@ def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np
             raise DemonstrationError(
                 f"demonstration {i} has a non-finite value ({arr[sample, dim]}) at sample "
                 f"{sample}, dimension {dim}; {int(bad.sum())} such values in all"
+            )
+        huge = np.abs(arr) > MAX_ABS_COORDINATE
+        if huge.any():
+            sample, dim = np.argwhere(huge)[0]
+            raise DemonstrationError(
+                f"demonstration {i} has a value of {arr[sample, dim]:.3g} at sample {sample}, "
+                f"dimension {dim}, beyond +-{MAX_ABS_COORDINATE:.0e}: the fit's sums of squared "
+                f"coordinates would overflow float64; express the data in larger units"
             )
         out.append(arr)
     return out

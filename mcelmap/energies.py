@@ -70,8 +70,8 @@ def smoothing_energies(nodes: np.ndarray) -> tuple[float, float]:
     1e-30 made mu 1e30, which drowns the data terms of the M-step and collapses the map
     onto a point. At 0, :func:`mcelmap.tuning.smoothing_coefficients` falls back to the gain.
     """
-    negligible = nodes.size * (ROUNDING_DIFFERENCES * np.finfo(np.float64).eps) ** 2
-    negligible *= float(np.abs(nodes).max()) ** 2
+    rms = ROUNDING_DIFFERENCES * np.finfo(np.float64).eps * float(np.abs(nodes).max())
+    negligible = nodes.size * rms**2
     edge, rib = edge_energy(nodes), rib_energy(nodes)
     return (edge if edge > negligible else 0.0), (rib if rib > negligible else 0.0)
 

@@ -1,10 +1,19 @@
 """What a run guarantees: each test is one guarantee of the library or the jobs (issue 10)."""
 
+import warnings
+
 import numpy as np
 import pytest
 
-from mcelmap import WEIGHTINGS, Constraint, DemonstrationError, MCElmap, SingularSystemError
-from mcelmap.baselines import METHODS, make_method
+from mcelmap import (
+    WEIGHTINGS,
+    Constraint,
+    ConstraintError,
+    DemonstrationError,
+    MCElmap,
+    SingularSystemError,
+)
+from mcelmap.baselines import ALL_METHODS, METHODS, make_method
 
 # ------------------------------------------------------------------------------------------
 # Library: bad input and failed fits
@@ -84,3 +93,30 @@ def test_a_singular_m_step_names_its_actual_cause():
     with pytest.raises(SingularSystemError, match=r"outweigh the data terms") as info:
         MCElmap(n_nodes=20, weighting="uniform", smoothing_update="every-iteration").fit([line])
     assert "w_X = 0" not in str(info.value)
+
+
+@pytest.mark.parametrize("name", ALL_METHODS)
+def test_huge_or_non_finite_coordinates_are_refused_and_the_largest_accepted_fit(name):
+    # At 1e200 a squared distance overflows: the map came out all NaN with only overflow
+    # warnings. The bound, 1e100, leaves room for the fit's sums of squares times counts.
+    curve = np.stack([_T, np.sin(3 * _T)], axis=1)
+    demos = [curve, curve + 0.01]
+    for value, match in ((1e200, r"value of 1e\+200 at sample 7"), (np.nan, "non-finite")):
+        bad = demos[1].copy()
+        bad[7, 1] = value
+        with pytest.raises(DemonstrationError, match=match):
+            make_method(name, n_nodes=20).fit([demos[0], bad])
+    largest = [demo * 1e98 for demo in demos]  # up to 1e98 * sin(3) > 1e97
+    if name == "promp":  # the library's EM fails from about 1e10 on, dividing by zero first
+        with pytest.raises(DemonstrationError, match=r"movement_primitives' EM failed"):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                make_method(name, n_nodes=20).fit(largest)
+        largest = [demo * 1e8 for demo in demos]
+    ends = [Constraint(0, largest[0][0]), Constraint(-1, largest[0][-1])]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # no overflow on the way
+        path = make_method(name, n_nodes=20).fit(largest).reproduce(ends)
+    assert np.isfinite(path).all()
+    assert np.abs(path).max() == pytest.approx(np.abs(largest[0]).max(), rel=0.1)
+    with pytest.raises(ConstraintError, match=r"beyond \+-1e\+100"):
+        make_method(name, n_nodes=20).fit(demos).reproduce([Constraint(0, [1e200, 0.0])])

@@ -37,7 +37,7 @@ from mcelmap.baselines._common import (
 )
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
-from mcelmap.errors import SingularSystemError
+from mcelmap.errors import DemonstrationError, SingularSystemError
 
 
 class ProMP:
@@ -75,7 +75,11 @@ class ProMP:
         self.min_delta = min_delta
 
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> ProMP:
-        """Learn the weight distribution from ``demos`` (list of (T_i, d) arrays)."""
+        """Learn the weight distribution from ``demos`` (list of (T_i, d) arrays).
+
+        Raises :class:`~mcelmap.DemonstrationError` when the library's EM fails, as it does
+        on coordinates of about 1e10 and more.
+        """
         check_int(self.n_nodes, "n_nodes", 2)
         check_int(self.n_weights_per_dim, "n_weights_per_dim", 2)
         check_int(self.n_iter, "n_iter", 1)
@@ -84,12 +88,21 @@ class ProMP:
         resampled = resampled_demonstrations(demos, self.n_nodes)
         n_demos, _, n_dims = resampled.shape
         promp = _LibraryProMP(n_dims=n_dims, n_weights_per_dim=int(self.n_weights_per_dim))
-        promp.imitate(
-            np.tile(self._times(), (n_demos, 1)),
-            resampled,
-            n_iter=int(self.n_iter),
-            min_delta=float(self.min_delta),
-        )
+        try:
+            promp.imitate(
+                np.tile(self._times(), (n_demos, 1)),
+                resampled,
+                n_iter=int(self.n_iter),
+                min_delta=float(self.min_delta),
+            )
+        except np.linalg.LinAlgError as exc:
+            # Its noise variance is a difference of sums of squares: on large coordinates
+            # (1e10 here) it cancels to <= 0, the next E-step divides by it and SVD fails.
+            raise DemonstrationError(
+                f"ProMP: movement_primitives' EM failed ({exc}) on demonstrations of magnitude "
+                f"up to {np.abs(resampled).max():.2g}: its noise variance cancels to <= 0 on "
+                f"large coordinates; rescale the demonstrations nearer to 1 (other units)"
+            ) from exc
         self.promp_ = promp
         self.weight_mean_ = np.array(promp.weight_mean, dtype=np.float64)
         self.weight_cov_ = np.array(promp.weight_cov, dtype=np.float64)
