@@ -78,7 +78,11 @@ import numpy as np
 
 from mcelmap.clustering import ClusterStatistics, NodeAssignment, cluster_statistics
 from mcelmap.constraints import AnyConstraint, ConstraintSet, compile_constraints
-from mcelmap.demonstrations import stack_demonstrations, validate_demonstrations
+from mcelmap.demonstrations import (
+    DemonstrationSet,
+    stack_demonstrations,
+    validate_demonstrations,
+)
 from mcelmap.errors import ConfigurationError, NotFittedError
 from mcelmap.problem import ClusteredProblem, NodeOperators, make_solver, node_operators
 from mcelmap.tuning import scaling_factors
@@ -199,6 +203,16 @@ class AuthorsIterationRecord:
 
 
 @dataclass(frozen=True)
+class _AuthorsInputs:
+    """What their EM reads: the stacked demonstrations, the Douglas-Peucker initial nodes
+    (M, d) and the fixed weights (3,), or None for "auto"."""
+
+    data: DemonstrationSet
+    initial: np.ndarray
+    fixed: np.ndarray | None
+
+
+@dataclass(frozen=True)
 class _AuthorsResult:
     nodes: np.ndarray
     history: list[AuthorsIterationRecord]
@@ -296,17 +310,23 @@ class AuthorsMCElmap:
     ) -> AuthorsMCElmap:
         """Fit to demonstrations (a list of (T_i, d) arrays) under ``constraints`` (held in
         every M-step): ``n_iter`` EM iterations from the Douglas-Peucker nodes of the first
-        demonstration. (Their code needs all T_i equal; this one does not.)"""
+        demonstration. (Their code needs all T_i equal; this one does not.) A fit that raises
+        changes nothing: the model keeps its previous fit, or stays unfitted."""
         fixed = self._check_params()
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]
         cons = compile_constraints(constraints, self.n_nodes, n_dims)
-        self._fixed = fixed
-        self._data = stack_demonstrations(demos, self.n_nodes, "as-printed")
-        self._initial = douglas_peucker_points(demos[0], self.n_nodes)
-        self.n_features_in_ = n_dims
-        result = self._expectation_maximization(cons, final_setup=True)
+        inputs = _AuthorsInputs(
+            data=stack_demonstrations(demos, self.n_nodes, "as-printed"),
+            initial=douglas_peucker_points(demos[0], self.n_nodes),
+            fixed=fixed,
+        )
+        result = self._expectation_maximization(inputs, cons, final_setup=True)
         last = result.final
+        # Only now, the fit having succeeded, is the fitted state replaced: a fit that raises
+        # leaves the previous one whole.
+        self._inputs = inputs  # what reproduce reruns the EM on
+        self.n_features_in_ = n_dims
         self.nodes_ = result.nodes
         self.history_ = result.history
         self.n_iter_ = len(result.history)
@@ -326,11 +346,11 @@ class AuthorsMCElmap:
         if not hasattr(self, "nodes_"):
             raise NotFittedError("this AuthorsMCElmap is not fitted yet: call fit(demos) first")
         cons = compile_constraints(constraints, self.n_nodes, self.n_features_in_)
-        return self._expectation_maximization(cons).nodes
+        return self._expectation_maximization(self._inputs, cons).nodes
 
     # ------------------------------------------------------------------ the algorithm
     def _expectation_maximization(
-        self, cons: ConstraintSet, final_setup: bool = False
+        self, inputs: _AuthorsInputs, cons: ConstraintSet, final_setup: bool = False
     ) -> _AuthorsResult:
         """``solve_problem``: n_iter rounds of ``setup_problem`` (cluster, tune) and a solve.
 
@@ -340,15 +360,15 @@ class AuthorsMCElmap:
         # Their E and R are the nodes' tangent and Laplacian operators: T'T and L'L.
         smoothing = tuple(ops.gram_bands(np.ones(self.n_nodes), (1, 2)))
         solver = make_solver(cons)
-        assignment = NodeAssignment(self._data.points)
-        nodes = self._initial
+        assignment = NodeAssignment(inputs.data.points)
+        nodes = inputs.initial
         history: list[AuthorsIterationRecord] = []
         for iteration in range(1, self.n_iter + 1):
-            record, problem = self._setup(iteration, nodes, assignment, ops, smoothing)
+            record, problem = self._setup(inputs, iteration, nodes, assignment, ops, smoothing)
             nodes = problem.solve(solver, record.weights, record.stretch, record.bend)
             history.append(record)
         final = (
-            self._setup(self.n_iter + 1, nodes, assignment, ops, smoothing)[0]
+            self._setup(inputs, self.n_iter + 1, nodes, assignment, ops, smoothing)[0]
             if final_setup
             else None
         )
@@ -356,6 +376,7 @@ class AuthorsMCElmap:
 
     def _setup(
         self,
+        inputs: _AuthorsInputs,
         iteration: int,
         nodes: np.ndarray,
         assignment: NodeAssignment,
@@ -363,14 +384,14 @@ class AuthorsMCElmap:
         smoothing: tuple[np.ndarray, np.ndarray],
     ) -> tuple[AuthorsIterationRecord, ClusteredProblem]:
         """``setup_problem`` at ``nodes`` (M, d): clustering, betas, weights, lambda, mu."""
-        stats = cluster_statistics(self._data, assignment.assign(nodes), self.n_nodes)
+        stats = cluster_statistics(inputs.data, assignment.assign(nodes), self.n_nodes)
         coords = ops.apply(nodes)  # (3, M, d)
-        if self._fixed is None:
+        if inputs.fixed is None:
             # (Floored at 1e-12 where theirs would divide by a zero beta.)
             betas = scaling_factors(authors_residuals(coords, stats))
             raw = np.array(AUTHORS_ALPHAS) / betas
         else:
-            betas, raw = np.ones(3), self._fixed.copy()
+            betas, raw = np.ones(3), inputs.fixed.copy()
         weights = raw / raw.sum()
         stretch, bend = authors_smoothing(weights, coords, stats, self.stretch_gain, self.bend_gain)
         record = AuthorsIterationRecord(iteration, weights, raw, betas, stretch, bend)

@@ -14,6 +14,7 @@ from mcelmap.clustering import ClusterStatistics, NodeAssignment, cluster_statis
 from mcelmap.constraints import AnyConstraint, ConstraintSet, compile_constraints
 from mcelmap.demonstrations import (
     COORDINATE_SCALES,
+    DemonstrationSet,
     resample,
     stack_demonstrations,
     validate_demonstrations,
@@ -31,6 +32,7 @@ from mcelmap.problem import (
     ClusteredProblem,
     ConicSolver,
     EqualitySolver,
+    NodeOperators,
     make_solver,
     node_operators,
 )
@@ -266,7 +268,8 @@ class MCElmap:
 
         Runs Algorithm 1: E-step (nearest-node clustering), hyperparameter tuning (betas,
         alphas, weights, lambda, mu, as configured), M-step (eq. opt), until the clustering
-        no longer changes or ``max_iter`` M-steps have run.
+        no longer changes or ``max_iter`` M-steps have run. A fit that raises changes nothing:
+        the model keeps its previous fit, or stays unfitted.
         """
         self._check_params()
         if self.weighting == "authors":
@@ -275,15 +278,19 @@ class MCElmap:
         n_dims = demos[0].shape[1]
         cons = compile_constraints(constraints, self.n_nodes, n_dims)
         initial = cons.apply(self._initial_nodes(demos))
-        self._data = stack_demonstrations(demos, self.n_nodes, self.coordinate_scale)
-        self._ops = node_operators(self.n_nodes)
-        self._ends = np.stack([demo[[0, -1]] for demo in demos])  # (N, 2, d)
-        self.n_features_in_ = n_dims
-        self._reference = initial
+        inputs = _FitInputs(
+            data=stack_demonstrations(demos, self.n_nodes, self.coordinate_scale),
+            ops=node_operators(self.n_nodes),
+            ends=np.stack([demo[[0, -1]] for demo in demos]),
+            reference=initial,
+        )
         if self.weighting == "validated":
-            result = self._fit_validated(initial, cons)
+            result = self._fit_validated(inputs, cons)
         else:
-            result = self._expectation_maximization(initial, cons)
+            result = self._expectation_maximization(inputs, initial, cons)
+        # Only now, the fit having succeeded, is the fitted state replaced: a fit that raises
+        # leaves the previous one whole.
+        self.n_features_in_ = n_dims
         self.nodes_ = result.nodes
         self.history_ = result.history
         self.n_iter_ = len(result.history)
@@ -299,6 +306,7 @@ class MCElmap:
         self.energies_ = last.energies
         # The model a reproduction solves: the fitted map's clustering and hyperparameters.
         self._problem = result.problem
+        self._authors = None
         return self
 
     def reproduce(self, constraints: Iterable[AnyConstraint] | None = None) -> np.ndarray:
@@ -312,7 +320,7 @@ class MCElmap:
         """
         if not hasattr(self, "nodes_"):
             raise NotFittedError("this MCElmap is not fitted yet: call fit(demos) first")
-        if self.weighting == "authors":
+        if self._authors is not None:
             return self._authors.reproduce(constraints)
         cons = compile_constraints(constraints, self.n_nodes, self.n_features_in_)
         return self._problem.solve(make_solver(cons), self.weights_, self.stretch_, self.bend_)
@@ -327,6 +335,7 @@ class MCElmap:
         """
         authors = AuthorsMCElmap(n_nodes=self.n_nodes, n_iter=self.max_iter).fit(demos, constraints)
         self._authors = authors
+        self._problem = None
         for name in (
             "nodes_", "history_", "n_iter_", "converged_", "weights_", "alphas_", "betas_",
             "stretch_", "bend_", "n_features_in_",
@@ -338,11 +347,12 @@ class MCElmap:
         return self
 
     # ------------------------------------------------------------------ the algorithm
-    def _fit_validated(self, initial: np.ndarray, cons: ConstraintSet) -> _EMResult:
+    def _fit_validated(self, inputs: _FitInputs, cons: ConstraintSet) -> _EMResult:
         """The validated tuning: a settled clustering, the held-out search on it, one solve.
 
         1. A Cartesian elastic map (gains ``stretch_gain``, ``bend_gain``) runs Algorithm 1
-           from ``initial``: its settled clustering says which samples each node stands for.
+           from the initial guess: its settled clustering says which samples each node stands
+           for.
         2. Alpha and the gain are chosen on that clustering by the held-out criterion of
            :mod:`mcelmap.validation`, whose held-out reproductions are solves on it.
         3. The map is eq. (opt) solved once on it with the chosen weights, lambda and mu,
@@ -358,16 +368,16 @@ class MCElmap:
             bend_gain=self.bend_gain, coordinate_scale=self.coordinate_scale,
             max_iter=self.max_iter,
         )  # fmt: skip
-        pilot._data, pilot._ops = self._data, self._ops
-        settled = pilot._expectation_maximization(initial, cons)
+        settled = pilot._expectation_maximization(inputs, inputs.reference, cons)
         stats = settled.problem.stats
-        betas = scaling_factors(demonstration_residuals(self._ops, stats, settled.nodes))
-        chosen = self._tune_validated(betas, stats)
-        problem = ClusteredProblem(self._ops, stats)
+        ops = inputs.ops
+        betas = scaling_factors(demonstration_residuals(ops, stats, settled.nodes))
+        chosen = self._tune_validated(inputs, betas, stats)
+        problem = ClusteredProblem(ops, stats)
         nodes = problem.solve(make_solver(cons), chosen.weights, chosen.stretch, chosen.bend)
         record = IterationRecord(
             iteration=len(settled.history) + 1,
-            energies=energies(self._ops, stats, nodes, chosen.weights, chosen.stretch, chosen.bend),
+            energies=energies(ops, stats, nodes, chosen.weights, chosen.stretch, chosen.bend),
             n_reassigned=0,
             weights=chosen.weights,
             stretch=chosen.stretch,
@@ -385,9 +395,11 @@ class MCElmap:
             validation_score=chosen.validation_score,
         )
 
-    def _expectation_maximization(self, nodes: np.ndarray, cons: ConstraintSet) -> _EMResult:
+    def _expectation_maximization(
+        self, inputs: _FitInputs, nodes: np.ndarray, cons: ConstraintSet
+    ) -> _EMResult:
         """Algorithm 1 from ``nodes``, tuning the hyperparameters at every iteration."""
-        data, ops, m = self._data, self._ops, self.n_nodes
+        data, ops, m = inputs.data, inputs.ops, self.n_nodes
         solver = make_solver(cons)
         assignment = NodeAssignment(data.points)
         labels = assignment.assign(nodes)
@@ -404,7 +416,7 @@ class MCElmap:
             # Fixed weights need betas only for the record: computed once, after the loop.
             if fixed is None:
                 betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
-            hyper = self._tune(betas, problem, stats, nodes, solver, hyper)
+            hyper = self._tune(inputs, betas, problem, stats, nodes, solver, hyper)
             nodes = problem.solve(solver, hyper.weights, hyper.stretch, hyper.bend)
             new_labels = assignment.assign(nodes)
             reassigned = int(np.count_nonzero(new_labels != labels))
@@ -461,6 +473,7 @@ class MCElmap:
 
     def _tune(
         self,
+        inputs: _FitInputs,
         betas: np.ndarray,
         problem: ClusteredProblem,
         stats: ClusterStatistics,
@@ -473,7 +486,7 @@ class MCElmap:
             terms = previous.smoothing_terms
         else:
             terms = _SmoothingTerms(
-                approximation_residuals(self._ops, stats, nodes), *smoothing_energies(nodes)
+                approximation_residuals(inputs.ops, stats, nodes), *smoothing_energies(nodes)
             )
         gains = (float(self.stretch_gain), float(self.bend_gain))
 
@@ -510,12 +523,14 @@ class MCElmap:
         stretch, bend = smoothing(weights)
         return _Hyperparameters(weights, stretch, bend, alphas, evaluations, terms, gains)
 
-    def _tune_validated(self, betas: np.ndarray, stats: ClusterStatistics) -> _Hyperparameters:
+    def _tune_validated(
+        self, inputs: _FitInputs, betas: np.ndarray, stats: ClusterStatistics
+    ) -> _Hyperparameters:
         """Alpha and the gain by the held-out criterion, for this clustering; eqs.
         (calc-lambda), (calc-mu) read the initial guess."""
-        reference = self._reference
+        reference = inputs.reference
         problems = HeldOutProblems(
-            self._ops, stats, self._ends, float((self._data.points**2).sum()), reference
+            inputs.ops, stats, inputs.ends, float((inputs.data.points**2).sum()), reference
         )
         divisions, tol = self._alpha_search()
         search = validated_search(
@@ -523,7 +538,7 @@ class MCElmap:
         )
         weights = weights_from_alphas(search.alphas, betas)
         terms = _SmoothingTerms(
-            approximation_residuals(self._ops, stats, reference), *smoothing_energies(reference)
+            approximation_residuals(inputs.ops, stats, reference), *smoothing_energies(reference)
         )
         gains = (search.gain, search.gain)
         stretch, bend = self._smoothing(weights, terms, gains)
@@ -543,6 +558,18 @@ class MCElmap:
             auto[0] if self.stretch == "auto" else float(self.stretch),
             auto[1] if self.bend == "auto" else float(self.bend),
         )
+
+
+@dataclass(frozen=True)
+class _FitInputs:
+    """What the EM and the tuning of one fit read: the stacked demonstrations, the map's
+    operators, each demonstration's (2, d) first and last sample (N, 2, d), and the initial
+    guess (M, d), where eqs. (calc-lambda), (calc-mu) read the map."""
+
+    data: DemonstrationSet
+    ops: NodeOperators
+    ends: np.ndarray
+    reference: np.ndarray
 
 
 class _SmoothingTerms(NamedTuple):

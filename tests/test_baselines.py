@@ -35,7 +35,7 @@ from mcelmap.baselines.alignment import (
 )
 from mcelmap.baselines.gmm import fit_gmm, gmr
 from mcelmap.baselines.lte import LTE
-from mcelmap.baselines.mccb import MCCB, mccb_operators
+from mcelmap.baselines.mccb import MCCB, _meta_objective, mccb_operators
 from mcelmap.demonstrations import resample
 from mcelmap.operators import laplacian_matrix
 from tests.conftest import random_demos
@@ -259,7 +259,8 @@ def test_mccb_weights_on_the_simplex_and_scales_normalised(fitted):
     assert model.weights_.sum() == pytest.approx(1.0, abs=1e-12)
     assert model.scales_.sum() == pytest.approx(1.0, abs=1e-12) and (model.scales_ > 0).all()
     # SLSQP starts at the uniform weights and must not end worse than it started.
-    assert model.objective_ <= model._meta_objective(np.full(3, 1 / 3)) * (1 + 1e-9)
+    uniform = _meta_objective(model._balance, model.demos_, np.full(3, 1 / 3))
+    assert model.objective_ <= uniform * (1 + 1e-9)
     assert model.meta_result_ is not None and model.n_iter_ >= 1
 
 

@@ -11,8 +11,10 @@ from mcelmap import (
     ConstraintError,
     DemonstrationError,
     MCElmap,
+    MCElmapError,
     SingularSystemError,
 )
+from mcelmap.authors import AuthorsMCElmap
 from mcelmap.baselines import ALL_METHODS, METHODS, make_method
 
 # ------------------------------------------------------------------------------------------
@@ -120,3 +122,79 @@ def test_huge_or_non_finite_coordinates_are_refused_and_the_largest_accepted_fit
     assert np.abs(path).max() == pytest.approx(np.abs(largest[0]).max(), rel=0.1)
     with pytest.raises(ConstraintError, match=r"beyond \+-1e\+100"):
         make_method(name, n_nodes=20).fit(demos).reproduce([Constraint(0, [1e200, 0.0])])
+
+
+def _fit_with_failing_imitation(model):
+    from movement_primitives.dmp import DMP
+
+    def fail(*args, **kwargs):
+        raise MCElmapError("imitation failed")
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(DMP, "imitate", fail)
+        model.fit([np.linspace([0.0, 0.0, 0.0], [1.0, 2.0, -1.0], 50)])
+
+
+def _failed_refits():
+    """(name, model, good fit, bad fit): each bad fit passes validation and fails later."""
+    good = [np.stack([_T, np.sin(3 * _T) + 0.01 * k * _T], axis=1) for k in range(3)]
+    ends = [Constraint(0, good[0][0]), Constraint(-1, good[0][-1])]
+    line = [np.linspace([0.0, 0.0, 0.0], [1.0, 2.0, -1.0], 1000)]
+    yield (
+        "mc-elmap, mu grown past the data by M-step 5",
+        MCElmap(n_nodes=20, weighting="uniform", smoothing_update="every-iteration"),
+        lambda model: model.fit(good),
+        lambda model: model.fit(line),
+    )
+    yield (
+        "mc-elmap validated, singular final solve",
+        MCElmap(n_nodes=20, stretch=0, bend=0),
+        lambda model: model.fit(good),
+        lambda model: model.fit([demo[::20] for demo in good]),  # 10 samples, 20 nodes
+    )
+    yield (
+        "authors, first M-step singular",
+        AuthorsMCElmap(n_nodes=20, weighting=(0.0, 1.0, 1.0)),
+        lambda model: model.fit(good, ends),
+        lambda model: model.fit(line),
+    )
+    yield (
+        "mccb, scaling undefined after the GMMs",
+        make_method("mccb", n_nodes=20),
+        lambda model: model.fit(good),
+        lambda model: model.fit(line),
+    )
+    if "dmp" in METHODS:  # nothing after validation fails on its own: make the library fail
+        yield (
+            "dmp, library imitation fails",
+            make_method("dmp", n_nodes=20),
+            lambda model: model.fit(good),
+            _fit_with_failing_imitation,
+        )
+    if "promp" in METHODS:
+        yield (
+            "promp, library EM fails",
+            make_method("promp", n_nodes=20),
+            lambda model: model.fit(good),
+            lambda model: model.fit([demo * 1e10 for demo in good]),
+        )
+
+
+@pytest.mark.parametrize(
+    ("model", "fit_good", "fit_bad"),
+    [pytest.param(*case, id=name) for name, *case in _failed_refits()],
+)
+def test_a_failed_refit_keeps_the_previous_fit_whole(model, fit_good, fit_bad):
+    start, goal = [0.0, 0.1], [1.0, np.sin(3.0)]
+    fit_good(model)
+    before = model.reproduce([Constraint(0, start), Constraint(-1, goal)])
+    state = {key: value for key, value in vars(model).items() if key.endswith("_")}
+    with pytest.raises(MCElmapError), np.errstate(divide="ignore", invalid="ignore"):
+        fit_bad(model)
+    after = model.reproduce([Constraint(0, start), Constraint(-1, goal)])
+    assert after.tobytes() == before.tobytes()
+    assert {key: value for key, value in vars(model).items() if key.endswith("_")}.keys() == (
+        state.keys()
+    )
+    for key, value in state.items():
+        assert getattr(model, key) is value, f"{key} was replaced by the failed fit"

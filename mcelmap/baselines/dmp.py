@@ -88,12 +88,13 @@ class DMP:
         check_positive(self.beta_y, "beta_y")
 
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> DMP:
-        """Imitate the demonstration nearest the mean of ``demos`` (list of (T_i, d) arrays)."""
+        """Imitate the demonstration nearest the mean of ``demos`` (list of (T_i, d) arrays);
+        a fit that raises changes nothing."""
         self._check_params()
         demos = validate_demonstrations(demos)
-        self.demo_index_ = nearest_to_mean(resampled_demonstrations(demos, self.n_nodes))
-        self.demo_ = demos[self.demo_index_]
-        n_samples, n_dims = self.demo_.shape
+        index = nearest_to_mean(resampled_demonstrations(demos, self.n_nodes))
+        demo = demos[index]
+        n_samples, n_dims = demo.shape
         dmp = _LibraryDMP(
             n_dims=n_dims,
             execution_time=1.0,
@@ -102,10 +103,12 @@ class DMP:
             alpha_y=float(self.alpha_y),
             beta_y=float(self.beta_y),
         )
-        dmp.imitate(np.linspace(0.0, 1.0, n_samples), self.demo_.copy())
+        dmp.imitate(np.linspace(0.0, 1.0, n_samples), demo.copy())
+        # Only now, the imitation having succeeded, is the fitted state replaced.
+        self.demo_index_, self.demo_ = index, demo
         self.dmp_ = dmp
-        self.start_ = self.demo_[0].copy()
-        self.goal_ = self.demo_[-1].copy()
+        self.start_ = demo[0].copy()
+        self.goal_ = demo[-1].copy()
         self.n_features_in_ = n_dims
         return self
 

@@ -284,17 +284,20 @@ class MCCB:
 
     # ------------------------------------------------------------------ public API
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> MCCB:
-        """Preprocess, encode and balance the demonstrations (a list of (T_i, d) arrays)."""
+        """Preprocess, encode and balance the demonstrations (a list of (T_i, d) arrays).
+
+        A fit that raises changes nothing: the model keeps its previous fit, or stays
+        unfitted.
+        """
         fixed = self._check_params()
         demos = validate_demonstrations(demos)
-        self.n_features_in_ = demos[0].shape[1]
-        self.demos_ = self._preprocess(demos)
-        noise = coordinate_noise(self.demos_)
-        self.spaces_ = tuple(
+        preprocessed = self._preprocess(demos)
+        noise = coordinate_noise(preprocessed)
+        spaces = tuple(
             _fit_space(
                 name,
                 op,
-                self.demos_,
+                preprocessed,
                 self.n_components,
                 float(self.reg_covar),
                 float(self.gmm_tol),
@@ -304,11 +307,8 @@ class MCCB:
             )
             for name, op in zip(SPACES, mccb_operators(self.n_nodes), strict=True)
         )
-        self.means_ = tuple(s.means for s in self.spaces_)
-        self.covariances_ = tuple(s.covariances for s in self.spaces_)
-        self.factors_ = tuple(s.factors for s in self.spaces_)
-        mean_costs = np.array([s.cost(self.demos_).mean() for s in self.spaces_])
-        rounding = np.array([s.rounding_cost(noise) for s in self.spaces_])
+        mean_costs = np.array([s.cost(preprocessed).mean() for s in spaces])
+        rounding = np.array([s.rounding_cost(noise) for s in spaces])
         if not (mean_costs > rounding).all():
             k = int(np.argmax(mean_costs <= rounding))
             raise DemonstrationError(
@@ -317,19 +317,31 @@ class MCCB:
                 f"factor is undefined; a straight, evenly sampled demonstration does this: use "
                 f"another method (e.g. 'cartesian' or 'lte') for it"
             )
-        self.scales_ = mean_costs / mean_costs.sum()
-        quads = [s.quadratic() for s in self.spaces_]
-        self._hessians = np.stack([q[0] for q in quads])  # (3, Md, Md)
-        self._gradients = np.stack([q[1] for q in quads])  # (3, Md)
-        self._constants = np.array([q[2] for q in quads])  # (3,)
+        quads = [s.quadratic() for s in spaces]
+        balance = _CostBalance(
+            scales=mean_costs / mean_costs.sum(),
+            hessians=np.stack([q[0] for q in quads]),
+            gradients=np.stack([q[1] for q in quads]),
+            constants=np.array([q[2] for q in quads]),
+        )
         if fixed is None:
-            self.weights_, self.meta_result_ = self._meta_optimise()
-            self.n_iter_ = int(self.meta_result_.nit)
-            self.converged_ = bool(self.meta_result_.success)
+            weights, meta_result = _meta_optimise(balance, preprocessed, int(self.meta_max_iter))
+            n_iter, converged = int(meta_result.nit), bool(meta_result.success)
         else:
-            self.weights_, self.meta_result_ = fixed, None
-            self.n_iter_, self.converged_ = 0, True
-        self.objective_ = self._meta_objective(self.weights_)
+            weights, meta_result, n_iter, converged = fixed, None, 0, True
+        objective = _meta_objective(balance, preprocessed, weights)
+        # Only now, the fit having succeeded, is the fitted state replaced.
+        self.n_features_in_ = demos[0].shape[1]
+        self.demos_ = preprocessed
+        self.spaces_ = spaces
+        self.means_ = tuple(s.means for s in spaces)
+        self.covariances_ = tuple(s.covariances for s in spaces)
+        self.factors_ = tuple(s.factors for s in spaces)
+        self.scales_ = balance.scales
+        self._balance = balance
+        self.weights_, self.meta_result_ = weights, meta_result
+        self.n_iter_, self.converged_ = n_iter, converged
+        self.objective_ = objective
         return self
 
     def reproduce(self, constraints: Sequence[Constraint] | None = None) -> np.ndarray:
@@ -341,7 +353,7 @@ class MCCB:
         """
         check_fitted(self, "weights_")
         cons = pin_constraints(constraints, self.n_nodes, self.n_features_in_, "MCCB")
-        x = self._solve(self.weights_, cons.pinned.reshape(-1), cons.values.reshape(-1))
+        x = self._balance.solve(self.weights_, cons.pinned.reshape(-1), cons.values.reshape(-1))
         return x.reshape(self.n_nodes, self.n_features_in_)
 
     def quadratic_form(
@@ -352,8 +364,7 @@ class MCCB:
         H is (M d, M d), g (M d,); ``weights`` defaults to ``weights_``.
         """
         check_fitted(self, "weights_")
-        coef = self._coefficients(self.weights_ if weights is None else weights)
-        return self._hessian(coef), self._gradient(coef), float(coef @ self._constants)
+        return self._balance.form(self.weights_ if weights is None else weights)
 
     def costs(self, path: np.ndarray) -> np.ndarray:
         """(3,) the unscaled costs c_k of one path (M, d), k = position, gradient, Laplacian."""
@@ -376,16 +387,33 @@ class MCCB:
             out = np.stack([moving_average(demo, int(self.smoothing_span)) for demo in out])
         return out
 
+
+@dataclass(frozen=True)
+class _CostBalance:
+    """``sum_k w_k c_k(y) / s_k`` as a quadratic in x = y.reshape(-1) (time-major): the (3,)
+    scales s_k, and the (H, g, c) of each c_k stacked, hessians (3, M d, M d), gradients
+    (3, M d), constants (3,)."""
+
+    scales: np.ndarray
+    hessians: np.ndarray
+    gradients: np.ndarray
+    constants: np.ndarray
+
+    def form(self, weights: Sequence[float]) -> tuple[np.ndarray, np.ndarray, float]:
+        """(H, g, c) of the weighted sum for (3,) weights."""
+        coef = self._coefficients(weights)
+        return self._hessian(coef), self._gradient(coef), float(coef @ self.constants)
+
     def _coefficients(self, weights: Sequence[float]) -> np.ndarray:
-        return np.asarray(weights, dtype=np.float64) / self.scales_
+        return np.asarray(weights, dtype=np.float64) / self.scales
 
     def _hessian(self, coef: np.ndarray) -> np.ndarray:
-        return np.tensordot(coef, self._hessians, axes=1)
+        return np.tensordot(coef, self.hessians, axes=1)
 
     def _gradient(self, coef: np.ndarray) -> np.ndarray:
-        return np.tensordot(coef, self._gradients, axes=1)
+        return np.tensordot(coef, self.gradients, axes=1)
 
-    def _solve(self, weights: np.ndarray, pinned: np.ndarray, values: np.ndarray) -> np.ndarray:
+    def solve(self, weights: np.ndarray, pinned: np.ndarray, values: np.ndarray) -> np.ndarray:
         """Minimiser x (M d,) or (M d, K) with x[pinned] = values[pinned] (one or K columns)."""
         coef = self._coefficients(weights)
         hessian, gradient = self._hessian(coef), self._gradient(coef)
@@ -401,34 +429,44 @@ class MCCB:
         try:
             factor = sla.cho_factor(hessian[np.ix_(free, free)], check_finite=False)
         except np.linalg.LinAlgError as exc:
+            cause = (
+                "w_pos = 0 needs pinned nodes"
+                if weights[0] == 0
+                else "the weighted costs leave it singular to working precision"
+            )
             raise SingularSystemError(
                 f"MCCB: the reproduction problem has no unique solution for weights "
-                f"{np.round(weights, 6).tolist()} (w_pos = 0 needs pinned nodes): {exc}"
+                f"{np.round(weights, 6).tolist()} ({cause}): {exc}"
             ) from exc
         x[free] = sla.cho_solve(factor, rhs, check_finite=False)
         return x
 
-    def _meta_objective(self, weights: np.ndarray) -> float:
-        """J(w): SSE of the reproductions pinned to each demonstration's first and last
-        samples, against those demonstrations."""
-        n, m, d = self.demos_.shape
-        pinned = np.zeros((m, d), dtype=bool)
-        pinned[[0, -1]] = True
-        values = self.demos_.reshape(n, m * d).T  # (M d, N); only the pinned rows are used
-        paths = self._solve(np.clip(weights, 0.0, None), pinned.reshape(-1), values)
-        return float(((paths - values) ** 2).sum())
 
-    def _meta_optimise(self) -> tuple[np.ndarray, OptimizeResult]:
-        start = np.full(3, 1.0 / 3.0)
-        scale = self._meta_objective(start)
-        scale = scale if scale > 0 else 1.0
-        result = minimize(
-            lambda w: self._meta_objective(w) / scale,
-            start,
-            method="SLSQP",
-            bounds=[(0.0, 1.0)] * 3,
-            constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": np.ones_like}],
-            options={"maxiter": int(self.meta_max_iter), "ftol": 1e-10},
-        )
-        weights = np.clip(result.x, 0.0, 1.0)
-        return weights / weights.sum(), result
+def _meta_objective(balance: _CostBalance, demos: np.ndarray, weights: np.ndarray) -> float:
+    """J(w): SSE of the reproductions pinned to each preprocessed demonstration's (N, M, d)
+    first and last samples, against those demonstrations."""
+    n, m, d = demos.shape
+    pinned = np.zeros((m, d), dtype=bool)
+    pinned[[0, -1]] = True
+    values = demos.reshape(n, m * d).T  # (M d, N); only the pinned rows are used
+    paths = balance.solve(np.clip(weights, 0.0, None), pinned.reshape(-1), values)
+    return float(((paths - values) ** 2).sum())
+
+
+def _meta_optimise(
+    balance: _CostBalance, demos: np.ndarray, max_iter: int
+) -> tuple[np.ndarray, OptimizeResult]:
+    """The weights minimising J by SLSQP from the uniform ones, and scipy's result."""
+    start = np.full(3, 1.0 / 3.0)
+    scale = _meta_objective(balance, demos, start)
+    scale = scale if scale > 0 else 1.0
+    result = minimize(
+        lambda w: _meta_objective(balance, demos, w) / scale,
+        start,
+        method="SLSQP",
+        bounds=[(0.0, 1.0)] * 3,
+        constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": np.ones_like}],
+        options={"maxiter": max_iter, "ftol": 1e-10},
+    )
+    weights = np.clip(result.x, 0.0, 1.0)
+    return weights / weights.sum(), result

@@ -78,7 +78,7 @@ class ProMP:
         """Learn the weight distribution from ``demos`` (list of (T_i, d) arrays).
 
         Raises :class:`~mcelmap.DemonstrationError` when the library's EM fails, as it does
-        on coordinates of about 1e10 and more.
+        on coordinates of about 1e10 and more. A fit that raises changes nothing.
         """
         check_int(self.n_nodes, "n_nodes", 2)
         check_int(self.n_weights_per_dim, "n_weights_per_dim", 2)
@@ -103,15 +103,17 @@ class ProMP:
                 f"up to {np.abs(resampled).max():.2g}: its noise variance cancels to <= 0 on "
                 f"large coordinates; rescale the demonstrations nearer to 1 (other units)"
             ) from exc
-        self.promp_ = promp
-        self.weight_mean_ = np.array(promp.weight_mean, dtype=np.float64)
-        self.weight_cov_ = np.array(promp.weight_cov, dtype=np.float64)
         # The library's trajectory is linear in the weights: its columns give the basis.
         unit = np.eye(promp.n_weights)
-        self.basis_ = np.stack(
+        basis = np.stack(
             [promp.trajectory_from_weights(self._times(), w).reshape(-1) for w in unit],
             axis=1,
         )
+        # Only now, the fit having succeeded, is the fitted state replaced.
+        self.promp_ = promp
+        self.weight_mean_ = np.array(promp.weight_mean, dtype=np.float64)
+        self.weight_cov_ = np.array(promp.weight_cov, dtype=np.float64)
+        self.basis_ = basis
         self.n_features_in_ = n_dims
         return self
 
