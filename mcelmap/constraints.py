@@ -142,6 +142,21 @@ def _representable(arr: np.ndarray, what: str) -> np.ndarray:
     return arr
 
 
+def constraint_list(constraints: Iterable[AnyConstraint] | None) -> list[AnyConstraint]:
+    """``constraints`` as a list; ConstraintError for one constraint not in a list, or for
+    anything else that is neither None nor iterable."""
+    if isinstance(constraints, Constraint | BallConstraint | BoxConstraint | WorkspaceBounds):
+        raise ConstraintError(
+            f"constraints must be a list of constraints, got one {type(constraints).__name__}: "
+            f"pass [{type(constraints).__name__}(...)]"
+        )
+    if constraints is not None and not isinstance(constraints, Iterable):
+        raise ConstraintError(
+            f"constraints must be a list of constraints or None, got {type(constraints).__name__}"
+        )
+    return list(constraints or ())
+
+
 def compile_constraints(
     constraints: Iterable[AnyConstraint] | None, n_nodes: int, n_dims: int
 ) -> ConstraintSet:
@@ -156,15 +171,7 @@ def compile_constraints(
         A pinned coordinate outside its own box / bounds, or a fully pinned node outside its
         ball.
     """
-    if isinstance(constraints, Constraint | BallConstraint | BoxConstraint | WorkspaceBounds):
-        raise ConstraintError(
-            f"constraints must be a list of constraints, got one {type(constraints).__name__}: "
-            f"pass [{type(constraints).__name__}(...)]"
-        )
-    if constraints is not None and not isinstance(constraints, Iterable):
-        raise ConstraintError(
-            f"constraints must be a list of constraints or None, got {type(constraints).__name__}"
-        )
+    constraints = constraint_list(constraints)
     shape = (n_nodes, n_dims)
     out = ConstraintSet(
         n_nodes=n_nodes,
@@ -174,7 +181,7 @@ def compile_constraints(
         lower=np.full(shape, -np.inf),
         upper=np.full(shape, np.inf),
     )
-    for number, con in enumerate(constraints or ()):
+    for number, con in enumerate(constraints):
         what = f"constraint {number} ({type(con).__name__})"
         if isinstance(con, Constraint):
             node = _node(con.index, n_nodes, what)

@@ -198,3 +198,14 @@ def test_a_failed_refit_keeps_the_previous_fit_whole(model, fit_good, fit_bad):
     )
     for key, value in state.items():
         assert getattr(model, key) is value, f"{key} was replaced by the failed fit"
+
+
+@pytest.mark.parametrize("name", ALL_METHODS)
+def test_one_constraint_not_in_a_list_is_a_constraint_error(name):
+    model = make_method(name, n_nodes=20).fit(
+        [np.stack([_T, np.sin(3 * _T) + k], 1) for k in (0, 1)]
+    )
+    with pytest.raises(ConstraintError, match=r"list of constraints, got one Constraint: pass \["):
+        model.reproduce(Constraint(0, [0.0, 0.0]))
+    with pytest.raises(ConstraintError, match=r"list of constraints or None, got int"):
+        model.reproduce(3)

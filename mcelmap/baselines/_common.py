@@ -6,7 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from mcelmap.constraints import Constraint, ConstraintSet, compile_constraints
+from mcelmap.constraints import Constraint, ConstraintSet, compile_constraints, constraint_list
 from mcelmap.demonstrations import resample
 from mcelmap.errors import ConfigurationError, ConstraintError, NotFittedError
 
@@ -49,7 +49,7 @@ def pin_constraints(
         ``WorkspaceBounds``, or anything else), named by its class, or any error of
         :func:`~mcelmap.constraints.compile_constraints`.
     """
-    constraints = list(constraints or ())
+    constraints = constraint_list(constraints)
     for number, con in enumerate(constraints):
         if not isinstance(con, Constraint):
             raise ConstraintError(
