@@ -11,6 +11,7 @@ from mcelmap.energies import Energies
 from mcelmap.errors import (
     ConfigurationError,
     ConstraintError,
+    ConvergenceWarning,
     DemonstrationError,
     InfeasibleConstraintsError,
     MCElmapError,
@@ -27,6 +28,7 @@ __all__ = [
     "ConfigurationError",
     "Constraint",
     "ConstraintError",
+    "ConvergenceWarning",
     "DemonstrationError",
     "Energies",
     "InfeasibleConstraintsError",

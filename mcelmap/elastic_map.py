@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import logging
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -26,7 +26,12 @@ from mcelmap.energies import (
     energies,
     smoothing_energies,
 )
-from mcelmap.errors import ConfigurationError, NotFittedError, SingularSystemError
+from mcelmap.errors import (
+    ConfigurationError,
+    ConvergenceWarning,
+    NotFittedError,
+    SingularSystemError,
+)
 from mcelmap.problem import (
     ALL,
     ClusteredProblem,
@@ -43,8 +48,6 @@ from mcelmap.tuning import (
     weights_from_alphas,
 )
 from mcelmap.validation import DEFAULT_GAINS, HeldOutProblems, validated_search
-
-logger = logging.getLogger(__name__)
 
 #: Named weightings: "validated" chooses alpha and the smoothing gain by leaving one
 #: demonstration out (:mod:`mcelmap.validation`); "auto" is the paper's eq. (alphas);
@@ -135,7 +138,12 @@ class MCElmap:
         (the paper's equations: a 1000-sample demonstration's tangent is about 10 times and
         its Laplacian about 100 times smaller than a 100-node map's along the same curve).
     max_iter:
-        Bound on EM iterations (M-steps); ``converged_`` says whether the clustering settled.
+        Bound on EM iterations (M-steps); ``converged_`` says whether the clustering settled
+        (no sample changed node, the paper's test), and ``fit`` emits a
+        :class:`~mcelmap.ConvergenceWarning` when it did not. The default 10 stops every LASA
+        shape unsettled (the Cartesian map 2-21 % of the shape's size from the settled one on
+        six measured); 24 of the 25 settle within 800 iterations (median 268), and Leaf_1
+        ends in a two-cycle, one sample changing node back and forth.
     alpha_divisions, alpha_tol:
         The alpha search's initial grid (steps of 1 / alpha_divisions) and final step; by
         default 10 and 1e-3 for ``"auto"``, 5 and 0.01 for ``"validated"`` (whose grid is
@@ -288,13 +296,23 @@ class MCElmap:
             result = self._fit_validated(inputs, cons)
         else:
             result = self._expectation_maximization(inputs, initial, cons)
+        if result.unsettled:
+            warnings.warn(
+                f"the EM stopped at max_iter={self.max_iter} with {result.unsettled} of "
+                f"{inputs.data.points.shape[0]} samples still changing node: the map has not "
+                f"settled (converged_ is False); raise max_iter for a settled map (the "
+                f"Cartesian EM settles 24 of the 25 LASA shapes within 800), or filter "
+                f"mcelmap.ConvergenceWarning to keep the truncated EM",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
         # Only now, the fit having succeeded, is the fitted state replaced: a fit that raises
         # leaves the previous one whole.
         self.n_features_in_ = n_dims
         self.nodes_ = result.nodes
         self.history_ = result.history
         self.n_iter_ = len(result.history)
-        self.converged_ = result.converged
+        self.converged_ = result.unsettled == 0
         last = result.history[-1]
         self.weights_ = last.weights
         self.alphas_ = last.alphas
@@ -388,7 +406,7 @@ class MCElmap:
         return _EMResult(
             nodes=nodes,
             history=[*settled.history, record],
-            converged=settled.converged,
+            unsettled=settled.unsettled,
             betas=betas,
             problem=problem,
             gains=chosen.gains,
@@ -408,7 +426,6 @@ class MCElmap:
         fixed = self._fixed_weights()
         used = ALL if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
         betas = np.full(3, 1 / 3)
-        converged = False
         for iteration in range(1, self.max_iter + 1):
             stats = cluster_statistics(data, labels, m)
             problem = ClusteredProblem(ops, stats, used)
@@ -433,23 +450,17 @@ class MCElmap:
                 )
             )
             if reassigned == 0:
-                converged = True
                 break
             labels = new_labels
         if fixed is not None:
             betas = scaling_factors(demonstration_residuals(ops, stats, start))
-        if not converged:
-            logger.info(
-                "MC-Elmap EM reached max_iter=%d with %d samples still changing node",
-                self.max_iter,
-                history[-1].n_reassigned,
-            )
+        if reassigned:
             # The last M-step's clustering is not the fitted map's: reproduce() needs the latter.
             problem = ClusteredProblem(ops, cluster_statistics(data, new_labels, m), used)
         return _EMResult(
             nodes=nodes,
             history=history,
-            converged=converged,
+            unsettled=reassigned,
             betas=betas,
             problem=problem,
             gains=hyper.gains,
@@ -597,7 +608,7 @@ class _Hyperparameters:
 class _EMResult:
     nodes: np.ndarray
     history: list[IterationRecord]
-    converged: bool
+    unsettled: int  # samples that changed node after the last M-step: 0 once settled
     betas: np.ndarray
     problem: ClusteredProblem  # of the clustering of ``nodes``
     gains: tuple[float, float]

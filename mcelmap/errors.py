@@ -1,4 +1,4 @@
-"""Exceptions raised by :mod:`mcelmap`.
+"""Exceptions and warnings raised by :mod:`mcelmap`.
 
 Every error the library raises for bad input is a subclass of :class:`MCElmapError`, itself a
 :class:`ValueError`, so callers can catch one type and still get a message that names the
@@ -36,3 +36,10 @@ class ConfigurationError(MCElmapError):
 
 class NotFittedError(MCElmapError):
     """A method that needs a fitted model was called before :meth:`MCElmap.fit`."""
+
+
+class ConvergenceWarning(UserWarning):
+    """An EM stopped at its iteration bound before settling (as scikit-learn's warning of the
+    same name): MCElmap's clustering still changing after ``max_iter`` M-steps, or a GMM of
+    MCCB still improving after ``gmm_max_iter``. Not for ``weighting="authors"``, whose EM
+    runs a fixed number of iterations by design (the authors' code makes no test)."""

@@ -40,6 +40,10 @@ from mcelmap.demonstrations import resample
 from mcelmap.operators import laplacian_matrix
 from tests.conftest import random_demos
 
+# These fits run the default 10 EM iterations, which stop before the clustering settles
+# (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
+
 N_NODES = 100
 TOL = 1e-9
 ELMAP_METHODS = ("mc-elmap", "mc-elmap/paper-alpha", "authors", "beta-only", "uniform", "cartesian")

@@ -11,6 +11,10 @@ from mcelmap.tuning import minimize_on_simplex, simplex_grid
 from mcelmap.validation import SingleDemonstrationWarning
 from tests.conftest import random_demos
 
+# These fits run the default 10 EM iterations, which stop before the clustering settles
+# (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
+
 
 def test_fit_api_and_fitted_state(lasa):
     demos = lasa("NShape")

@@ -9,6 +9,7 @@ from mcelmap import (
     WEIGHTINGS,
     Constraint,
     ConstraintError,
+    ConvergenceWarning,
     DemonstrationError,
     MCElmap,
     MCElmapError,
@@ -21,6 +22,9 @@ from mcelmap.baselines import ALL_METHODS, METHODS, make_method
 # Library: bad input and failed fits
 # ------------------------------------------------------------------------------------------
 
+# For tests of other guarantees whose fits stop the EM unsettled (the default 10 iterations,
+# or MCCB's GMMs of a degenerate space): the ConvergenceWarning saying so is expected there.
+UNSETTLED_FITS = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 BASELINES = ("mccb", "lte", "dmp", "promp")  # dmp and promp when movement_primitives is there
 _T = np.linspace(0.0, 1.0, 200)
 STRAIGHT = {
@@ -63,6 +67,7 @@ def test_straight_demonstrations_give_a_straight_map(weighting, case):
         assert np.ptp(along) > 0.25, "the fitted map spans the line, not a point of it"
 
 
+@UNSETTLED_FITS
 @pytest.mark.parametrize("case", STRAIGHT)
 @pytest.mark.parametrize("name", [name for name in METHODS if name in BASELINES])
 def test_baselines_on_straight_demonstrations_give_a_straight_path_or_say_why_not(name, case):
@@ -97,6 +102,7 @@ def test_a_singular_m_step_names_its_actual_cause():
     assert "w_X = 0" not in str(info.value)
 
 
+@UNSETTLED_FITS
 @pytest.mark.parametrize("name", ALL_METHODS)
 def test_huge_or_non_finite_coordinates_are_refused_and_the_largest_accepted_fit(name):
     # At 1e200 a squared distance overflows: the map came out all NaN with only overflow
@@ -180,6 +186,7 @@ def _failed_refits():
         )
 
 
+@UNSETTLED_FITS
 @pytest.mark.parametrize(
     ("model", "fit_good", "fit_bad"),
     [pytest.param(*case, id=name) for name, *case in _failed_refits()],
@@ -200,6 +207,7 @@ def test_a_failed_refit_keeps_the_previous_fit_whole(model, fit_good, fit_bad):
         assert getattr(model, key) is value, f"{key} was replaced by the failed fit"
 
 
+@UNSETTLED_FITS
 @pytest.mark.parametrize("name", ALL_METHODS)
 def test_one_constraint_not_in_a_list_is_a_constraint_error(name):
     model = make_method(name, n_nodes=20).fit(
@@ -209,3 +217,22 @@ def test_one_constraint_not_in_a_list_is_a_constraint_error(name):
         model.reproduce(Constraint(0, [0.0, 0.0]))
     with pytest.raises(ConstraintError, match=r"list of constraints or None, got int"):
         model.reproduce(3)
+
+
+def test_an_em_stopped_unsettled_warns_and_a_settled_one_does_not():
+    demos = [np.stack([_T, np.sin(3 * _T) + 0.01 * k * _T], axis=1) for k in range(3)]
+    for weighting in ("validated", "cartesian", (0.5, 0.3, 0.2)):
+        with pytest.warns(ConvergenceWarning, match=r"stopped at max_iter=10 with \d+ of 600"):
+            model = MCElmap(n_nodes=20, weighting=weighting).fit(demos)
+        assert not model.converged_
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", ConvergenceWarning)
+            model = MCElmap(n_nodes=20, weighting=weighting, max_iter=100).fit(demos)
+        assert model.converged_ and model.n_iter_ < 30
+    with warnings.catch_warnings():  # their EM runs its iterations without a test
+        warnings.simplefilter("error", ConvergenceWarning)
+        assert not MCElmap(n_nodes=20, weighting="authors").fit(demos).converged_
+    with pytest.warns(ConvergenceWarning, match=r"GMM EM of the \w+ space stopped") as record:
+        make_method("mccb", n_nodes=20, params={"gmm_max_iter": 2}).fit(demos)
+    assert [str(w.message).split()[6] for w in record] == ["position", "gradient", "laplacian"]
+    assert issubclass(ConvergenceWarning, UserWarning)

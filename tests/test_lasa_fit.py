@@ -6,6 +6,10 @@ import pytest
 from experiments.data.lasa import PAPER_SHAPES, paper_constraints
 from mcelmap import MCElmap
 
+# These fits run the default 10 EM iterations, which stop before the clustering settles
+# (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
+
 WEIGHTINGS = ("auto", "beta-only", "uniform", "cartesian")
 
 

@@ -16,6 +16,10 @@ from experiments.data.lasa import load_shape, paper_constraints
 from mcelmap.baselines import make_method
 from mcelmap.metrics import dtw, frechet, resample, sse
 
+# These fits run the default 10 EM iterations, which stop before the clustering settles
+# (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
+
 SHARED_REFERENCE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mccb"
 
 

@@ -16,6 +16,10 @@ from mcelmap import MCElmap
 from mcelmap.baselines import ALL_METHODS, check_method_params, make_method, method_parameters
 from mcelmap.errors import ConfigurationError
 
+# These fits run the default 10 EM iterations, which stop before the clustering settles
+# (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
+
 DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
 

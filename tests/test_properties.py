@@ -1,11 +1,16 @@
 """Property-based tests (hypothesis) of the estimator over random demonstrations and constraints."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mcelmap import BallConstraint, Constraint, MCElmap, WorkspaceBounds
 from tests.conftest import random_demos
+
+# These fits run 3 or 5 EM iterations, which stop before the clustering settles: the
+# ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
 
 @st.composite

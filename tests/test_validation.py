@@ -20,6 +20,10 @@ from mcelmap.validation import (
 )
 from tests.conftest import random_demos
 
+# These fits run the default 10 EM iterations, which stop before the clustering settles
+# (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
+pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
+
 N_NODES = 12
 
 

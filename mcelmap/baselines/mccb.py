@@ -43,6 +43,7 @@ Weights, scales and spaces are ordered (position, gradient, Laplacian), like MC-
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -62,7 +63,12 @@ from mcelmap.baselines.gmm import GaussianMixture, fit_gmm, gmr
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import resample, validate_demonstrations
 from mcelmap.energies import ROUNDING_DIFFERENCES
-from mcelmap.errors import ConfigurationError, DemonstrationError, SingularSystemError
+from mcelmap.errors import (
+    ConfigurationError,
+    ConvergenceWarning,
+    DemonstrationError,
+    SingularSystemError,
+)
 
 SPACES: tuple[str, ...] = ("position", "gradient", "laplacian")
 
@@ -307,6 +313,15 @@ class MCCB:
             )
             for name, op in zip(SPACES, mccb_operators(self.n_nodes), strict=True)
         )
+        for space in spaces:
+            if not space.gmm.converged:
+                warnings.warn(
+                    f"MCCB: the GMM EM of the {space.name} space stopped at gmm_max_iter="
+                    f"{self.gmm_max_iter} with its log-likelihood still changing by more than "
+                    f"gmm_tol={self.gmm_tol}; raise gmm_max_iter for a converged mixture",
+                    ConvergenceWarning,
+                    stacklevel=2,
+                )
         mean_costs = np.array([s.cost(preprocessed).mean() for s in spaces])
         rounding = np.array([s.rounding_cost(noise) for s in spaces])
         if not (mean_costs > rounding).all():
