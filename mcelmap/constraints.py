@@ -130,6 +130,21 @@ def _node(index: int, n_nodes: int, what: str) -> int:
     return int(index) % n_nodes
 
 
+def _dims(dims: object, n_dims: int, what: str) -> np.ndarray:
+    """``dims`` as distinct indices 0..n_dims-1 (negative ones count from the end)."""
+    arr = np.asarray(dims) if isinstance(dims, Sequence | np.ndarray) else np.empty(0)
+    if arr.ndim != 1 or arr.size == 0 or arr.dtype.kind not in "iu":
+        raise ConstraintError(
+            f"{what}: dims must be a non-empty sequence of integers, e.g. (2,), got {dims!r}"
+        )
+    if arr.min() < -n_dims or arr.max() >= n_dims:
+        raise ConstraintError(f"{what}: dims {dims} invalid for {n_dims}-D nodes")
+    arr = arr % n_dims
+    if np.unique(arr).size != arr.size:
+        raise ConstraintError(f"{what}: dims {dims} repeat a dimension")
+    return arr
+
+
 def _representable(arr: np.ndarray, what: str) -> np.ndarray:
     """``arr`` if finite and within the demonstrations' bound, else ConstraintError."""
     if not np.isfinite(arr).all():
@@ -185,12 +200,7 @@ def compile_constraints(
         what = f"constraint {number} ({type(con).__name__})"
         if isinstance(con, Constraint):
             node = _node(con.index, n_nodes, what)
-            dims = np.arange(n_dims) if con.dims is None else np.array(con.dims, dtype=int)
-            if dims.size == 0 or dims.min() < -n_dims or dims.max() >= n_dims:
-                raise ConstraintError(f"{what}: dims {con.dims} invalid for {n_dims}-D nodes")
-            dims = dims % n_dims
-            if len(set(dims.tolist())) != dims.size:
-                raise ConstraintError(f"{what}: dims {con.dims} repeat a dimension")
+            dims = np.arange(n_dims) if con.dims is None else _dims(con.dims, n_dims, what)
             point = _representable(
                 _vector(con.point, dims.size, f"{what}: point"), f"{what}: point"
             )
@@ -208,9 +218,14 @@ def compile_constraints(
             center = _representable(
                 _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
             )
-            radius = float(con.radius)
+            try:
+                radius = float(con.radius)
+            except (TypeError, ValueError):
+                radius = np.nan
             if not np.isfinite(radius) or radius < 0:
-                raise ConstraintError(f"{what}: radius must be finite and >= 0, got {con.radius}")
+                raise ConstraintError(
+                    f"{what}: radius must be a finite number >= 0, got {con.radius!r}"
+                )
             out.balls.append((node, center, radius))
         elif isinstance(con, BoxConstraint):
             node = _node(con.index, n_nodes, what)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from numbers import Real
 from typing import NamedTuple
 
 import numpy as np
@@ -60,6 +61,16 @@ _VALIDATED_ALPHA_SEARCH = (5, 1e-2)
 _FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
 INITS = ("mean", "first")
 SMOOTHING_UPDATES = ("initial", "every-iteration")
+
+
+def _real(value: object) -> float:
+    """``value`` as a float; NaN if it is not a real number, so that checks of it fail."""
+    if not isinstance(value, Real):
+        return np.nan
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond float64
+        return np.inf
 
 
 @dataclass(frozen=True)
@@ -206,7 +217,10 @@ class MCElmap:
                     f"got {self.weighting!r}"
                 )
         else:
-            w = np.asarray(self.weighting, dtype=np.float64)
+            try:
+                w = np.asarray(self.weighting, dtype=np.float64)
+            except (TypeError, ValueError):
+                w = np.empty(0)
             if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
                 raise ConfigurationError(
                     f"explicit weighting must be three finite weights >= 0 with a positive "
@@ -217,11 +231,11 @@ class MCElmap:
             if isinstance(value, str):
                 if value != "auto":
                     raise ConfigurationError(f"{name} must be 'auto' or a number, got {value!r}")
-            elif not (np.isfinite(value) and value >= 0):
+            elif not (np.isfinite(_real(value)) and value >= 0):
                 raise ConfigurationError(f"{name} must be 'auto' or a number >= 0, got {value!r}")
         for name in ("stretch_gain", "bend_gain"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
+            if not (np.isfinite(_real(value)) and value > 0):
                 raise ConfigurationError(f"{name} must be a number > 0, got {value!r}")
         try:
             gains = np.asarray(self.gains, dtype=np.float64)
@@ -231,12 +245,16 @@ class MCElmap:
             raise ConfigurationError(
                 f"gains must be a sequence of one or more numbers > 0, got {self.gains!r}"
             )
-        if self.smoothing_update not in SMOOTHING_UPDATES:
+        if not (
+            isinstance(self.smoothing_update, str) and self.smoothing_update in SMOOTHING_UPDATES
+        ):
             raise ConfigurationError(
                 f"smoothing_update must be one of {SMOOTHING_UPDATES}, "
                 f"got {self.smoothing_update!r}"
             )
-        if self.coordinate_scale not in COORDINATE_SCALES:
+        if not (
+            isinstance(self.coordinate_scale, str) and self.coordinate_scale in COORDINATE_SCALES
+        ):
             raise ConfigurationError(
                 f"coordinate_scale must be one of {COORDINATE_SCALES}, "
                 f"got {self.coordinate_scale!r}"
@@ -259,7 +277,10 @@ class MCElmap:
             if self.init == "first":
                 return resample(demos[0], m)
             return np.mean([resample(demo, m) for demo in demos], axis=0)
-        nodes = np.array(self.init, dtype=np.float64)
+        try:
+            nodes = np.array(self.init, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"init must be one of {INITS} or an array: {exc}") from exc
         if nodes.shape != (m, d) or not np.isfinite(nodes).all():
             raise ConfigurationError(
                 f"init array must be finite with shape ({m}, {d}), got shape {nodes.shape}"
@@ -280,7 +301,7 @@ class MCElmap:
         the model keeps its previous fit, or stays unfitted.
         """
         self._check_params()
-        if self.weighting == "authors":
+        if self._weighting_is("authors"):
             return self._fit_authors(demos, constraints)
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]
@@ -292,7 +313,7 @@ class MCElmap:
             ends=np.stack([demo[[0, -1]] for demo in demos]),
             reference=initial,
         )
-        if self.weighting == "validated":
+        if self._weighting_is("validated"):
             result = self._fit_validated(inputs, cons)
         else:
             result = self._expectation_maximization(inputs, initial, cons)
@@ -467,9 +488,13 @@ class MCElmap:
             validation_score=hyper.validation_score,
         )
 
+    def _weighting_is(self, name: str) -> bool:
+        # An explicit weighting may be an array, which == would compare element by element.
+        return isinstance(self.weighting, str) and self.weighting == name
+
     def _alpha_search(self) -> tuple[int, float]:
         """The alpha grid's divisions and the final step, defaults per weighting."""
-        validated = self.weighting == "validated"
+        validated = self._weighting_is("validated")
         divisions, tol = _VALIDATED_ALPHA_SEARCH if validated else _PAPER_ALPHA_SEARCH
         return (
             divisions if self.alpha_divisions is None else self.alpha_divisions,
@@ -508,7 +533,7 @@ class MCElmap:
         alphas, evaluations = None, 0
         if fixed is not None:
             weights = fixed
-        elif self.weighting == "beta-only":
+        elif self._weighting_is("beta-only"):
             alphas = np.full(3, 1 / 3)
             weights = weights_from_alphas(alphas, betas)
         else:

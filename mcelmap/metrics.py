@@ -564,5 +564,9 @@ def jerk(curve, dt: float | None = None) -> float:
         step = float(dt)
         if not (np.isfinite(step) and step > 0.0):
             raise MetricInputError(f"dt: must be finite and > 0, got {dt!r}")
-    j = np.diff(x, n=3, axis=0) / step**3
+    try:
+        cube = step**3
+    except OverflowError:  # dt beyond 5.6e102: the jerk is 0 to double precision
+        cube = np.inf
+    j = np.diff(x, n=3, axis=0) / cube
     return float(np.einsum("ij,ij->", j, j))

@@ -14,6 +14,8 @@ samples (eqs. DT, DL); ``E`` and ``R`` have one row per edge and per rib.
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import scipy.sparse as sp
 
@@ -21,9 +23,13 @@ from mcelmap.errors import MCElmapError
 
 
 def _check_size(n: int, minimum: int, name: str) -> int:
-    if int(n) != n or n < minimum:
+    try:
+        whole = int(n) if isinstance(n, numbers.Real) else None
+    except (ValueError, OverflowError):  # NaN, inf
+        whole = None
+    if whole is None or whole != n or whole < minimum:
         raise MCElmapError(f"{name} needs an integer size of at least {minimum}, got {n!r}")
-    return int(n)
+    return whole
 
 
 def tangent_matrix(n: int) -> sp.csr_array:

@@ -7,6 +7,8 @@ import pytest
 
 from mcelmap import (
     WEIGHTINGS,
+    BallConstraint,
+    ConfigurationError,
     Constraint,
     ConstraintError,
     ConvergenceWarning,
@@ -236,3 +238,70 @@ def test_an_em_stopped_unsettled_warns_and_a_settled_one_does_not():
         make_method("mccb", n_nodes=20, params={"gmm_max_iter": 2}).fit(demos)
     assert [str(w.message).split()[6] for w in record] == ["position", "gradient", "laplacian"]
     assert issubclass(ConvergenceWarning, UserWarning)
+
+
+def _bad_calls():
+    """(what, call, error type): calls on bad input that raised numpy's or Python's own
+    TypeError / ValueError / OverflowError before."""
+    from mcelmap import metrics, operators
+
+    curve = np.stack([_T, np.sin(3 * _T)], axis=1)
+    demos = [curve, curve + 0.01]
+
+    def fit_with(*constraints):
+        return MCElmap(n_nodes=20, weighting="cartesian").fit(demos, list(constraints))
+
+    def mccb():
+        return make_method("mccb", n_nodes=20).fit(demos)
+
+    yield "dims=1", lambda: fit_with(Constraint(0, [0.0], dims=1)), ConstraintError
+    yield "dims=(0.5,)", lambda: fit_with(Constraint(0, [0.0], dims=(0.5,))), ConstraintError
+    yield "radius='wide'", lambda: fit_with(BallConstraint(3, [0, 0], "wide")), ConstraintError
+    for key, value in (
+        ("stretch", None),
+        ("bend_gain", "2"),
+        ("stretch_gain", [1.0, 2.0]),
+        ("coordinate_scale", np.array(["per-node", "as-printed"])),
+        ("smoothing_update", ["initial"]),
+        ("weighting", {"w_X": 1.0}),
+        ("init", object()),
+    ):
+        model = MCElmap(n_nodes=20, **{"weighting": "cartesian", key: value})
+        yield f"MCElmap({key}={value!r})", lambda model=model: model.fit(demos), ConfigurationError
+    yield "make_method(array)", lambda: make_method(np.array(["lte"])), ConfigurationError
+    yield "make_method(params=[1])", lambda: make_method("lte", params=[1]), ConfigurationError
+    yield "MCCB.costs('path')", lambda: mccb().costs("path"), DemonstrationError
+    yield "MCCB.quadratic_form([1, 2])", lambda: mccb().quadratic_form([1, 2]), ConfigurationError
+    yield "edge_matrix(None)", lambda: operators.edge_matrix(None), MCElmapError
+    yield "laplacian_matrix(nan)", lambda: operators.laplacian_matrix(np.nan), MCElmapError
+    yield "frechet('ab', curve)", lambda: metrics.frechet("ab", curve), metrics.MetricInputError
+
+
+@pytest.mark.parametrize(
+    ("call", "error"), [pytest.param(call, error, id=what) for what, call, error in _bad_calls()]
+)
+def test_bad_input_raises_a_library_error(call, error):
+    assert issubclass(error, MCElmapError)
+    with pytest.raises(error):
+        call()
+
+
+def test_every_exception_class_is_a_library_error_and_odd_valid_input_no_error():
+    import importlib
+    import inspect
+    import pkgutil
+
+    import mcelmap
+
+    for module in pkgutil.walk_packages(mcelmap.__path__, "mcelmap."):
+        for _, cls in inspect.getmembers(importlib.import_module(module.name), inspect.isclass):
+            ours = cls.__module__.startswith("mcelmap")
+            if ours and issubclass(cls, Exception) and not issubclass(cls, Warning):
+                assert issubclass(cls, MCElmapError), f"{cls.__module__}.{cls.__name__}"
+    # An explicit weighting may be an array: no element-wise == with the weighting names.
+    model = MCElmap(n_nodes=20, weighting=np.array([0.5, 0.3, 0.2]), max_iter=100)
+    assert model.fit([np.stack([_T, np.sin(3 * _T)], axis=1)]).converged_
+    # dt**3 overflowed for dt > 5.6e102 (OverflowError); the jerk is 0 to double precision.
+    from mcelmap.metrics import jerk
+
+    assert jerk(np.stack([_T, _T**3], axis=1), dt=1e200) == 0.0

@@ -130,7 +130,7 @@ def method_parameters(name: str) -> tuple[str, ...]:
 def _check_name(name: str) -> None:
     if not isinstance(name, str) or name not in ALL_METHODS:
         hint = ""
-        if name in _OPTIONAL:
+        if isinstance(name, str) and name in _OPTIONAL:
             hint = " (it needs the movement_primitives and pytransform3d packages)"
         raise ConfigurationError(
             f"unknown method {name!r}{hint}; valid methods: {', '.join(ALL_METHODS)}"
@@ -155,6 +155,11 @@ def make_method(
     """
     allowed = method_parameters(name)
     cls, preset = _method_class(name)
+    if params is not None and not isinstance(params, Mapping):
+        raise ConfigurationError(
+            f"{name}: params must be a mapping of parameter names to values, got "
+            f"{type(params).__name__}"
+        )
     params = dict(params or {})
     unknown = sorted(key for key in params if key not in allowed)
     if unknown:

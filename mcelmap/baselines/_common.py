@@ -22,7 +22,7 @@ def check_positive(value: object, name: str, *, allow_zero: bool = False) -> flo
     """``value`` as a finite float > 0 (>= 0 with ``allow_zero``), else ConfigurationError."""
     try:
         number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         number = np.nan
     if not np.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"

@@ -379,12 +379,25 @@ class MCCB:
         H is (M d, M d), g (M d,); ``weights`` defaults to ``weights_``.
         """
         check_fitted(self, "weights_")
-        return self._balance.form(self.weights_ if weights is None else weights)
+        if weights is None:
+            return self._balance.form(self.weights_)
+        try:
+            w = np.asarray(weights, dtype=np.float64)
+        except (TypeError, ValueError):
+            w = np.empty(0)
+        if w.shape != (3,) or not np.isfinite(w).all():
+            raise ConfigurationError(
+                f"weights must be three finite numbers (w_pos, w_grad, w_lap), got {weights!r}"
+            )
+        return self._balance.form(w)
 
     def costs(self, path: np.ndarray) -> np.ndarray:
         """(3,) the unscaled costs c_k of one path (M, d), k = position, gradient, Laplacian."""
         check_fitted(self, "weights_")
-        path = np.asarray(path, dtype=np.float64)
+        try:
+            path = np.asarray(path, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise DemonstrationError(f"path must be a numeric (M, d) array: {exc}") from exc
         if path.shape != (self.n_nodes, self.n_features_in_):
             raise DemonstrationError(
                 f"path must have shape ({self.n_nodes}, {self.n_features_in_}), got {path.shape}"
