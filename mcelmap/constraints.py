@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from mcelmap.demonstrations import MAX_ABS_COORDINATE
 from mcelmap.errors import ConstraintError, InfeasibleConstraintsError
 
 
@@ -129,10 +130,46 @@ def _node(index: int, n_nodes: int, what: str) -> int:
     return int(index) % n_nodes
 
 
-def _finite(arr: np.ndarray, what: str) -> np.ndarray:
+def _dims(dims: object, n_dims: int, what: str) -> np.ndarray:
+    """``dims`` as distinct indices 0..n_dims-1 (negative ones count from the end)."""
+    arr = np.asarray(dims) if isinstance(dims, Sequence | np.ndarray) else np.empty(0)
+    if arr.ndim != 1 or arr.size == 0 or arr.dtype.kind not in "iu":
+        raise ConstraintError(
+            f"{what}: dims must be a non-empty sequence of integers, e.g. (2,), got {dims!r}"
+        )
+    if arr.min() < -n_dims or arr.max() >= n_dims:
+        raise ConstraintError(f"{what}: dims {dims} invalid for {n_dims}-D nodes")
+    arr = arr % n_dims
+    if np.unique(arr).size != arr.size:
+        raise ConstraintError(f"{what}: dims {dims} repeat a dimension")
+    return arr
+
+
+def _representable(arr: np.ndarray, what: str) -> np.ndarray:
+    """``arr`` if finite and within the demonstrations' bound, else ConstraintError."""
     if not np.isfinite(arr).all():
         raise ConstraintError(f"{what} has a non-finite value: {arr}")
+    if (np.abs(arr) > MAX_ABS_COORDINATE).any():
+        raise ConstraintError(
+            f"{what} has a value beyond +-{MAX_ABS_COORDINATE:.0e} ({arr}), whose square "
+            f"float64 cannot hold in the fit's sums; express the data in larger units"
+        )
     return arr
+
+
+def constraint_list(constraints: Iterable[AnyConstraint] | None) -> list[AnyConstraint]:
+    """``constraints`` as a list; ConstraintError for one constraint not in a list, or for
+    anything else that is neither None nor iterable."""
+    if isinstance(constraints, Constraint | BallConstraint | BoxConstraint | WorkspaceBounds):
+        raise ConstraintError(
+            f"constraints must be a list of constraints, got one {type(constraints).__name__}: "
+            f"pass [{type(constraints).__name__}(...)]"
+        )
+    if constraints is not None and not isinstance(constraints, Iterable):
+        raise ConstraintError(
+            f"constraints must be a list of constraints or None, got {type(constraints).__name__}"
+        )
+    return list(constraints or ())
 
 
 def compile_constraints(
@@ -149,15 +186,7 @@ def compile_constraints(
         A pinned coordinate outside its own box / bounds, or a fully pinned node outside its
         ball.
     """
-    if isinstance(constraints, Constraint | BallConstraint | BoxConstraint | WorkspaceBounds):
-        raise ConstraintError(
-            f"constraints must be a list of constraints, got one {type(constraints).__name__}: "
-            f"pass [{type(constraints).__name__}(...)]"
-        )
-    if constraints is not None and not isinstance(constraints, Iterable):
-        raise ConstraintError(
-            f"constraints must be a list of constraints or None, got {type(constraints).__name__}"
-        )
+    constraints = constraint_list(constraints)
     shape = (n_nodes, n_dims)
     out = ConstraintSet(
         n_nodes=n_nodes,
@@ -167,17 +196,14 @@ def compile_constraints(
         lower=np.full(shape, -np.inf),
         upper=np.full(shape, np.inf),
     )
-    for number, con in enumerate(constraints or ()):
+    for number, con in enumerate(constraints):
         what = f"constraint {number} ({type(con).__name__})"
         if isinstance(con, Constraint):
             node = _node(con.index, n_nodes, what)
-            dims = np.arange(n_dims) if con.dims is None else np.array(con.dims, dtype=int)
-            if dims.size == 0 or dims.min() < -n_dims or dims.max() >= n_dims:
-                raise ConstraintError(f"{what}: dims {con.dims} invalid for {n_dims}-D nodes")
-            dims = dims % n_dims
-            if len(set(dims.tolist())) != dims.size:
-                raise ConstraintError(f"{what}: dims {con.dims} repeat a dimension")
-            point = _finite(_vector(con.point, dims.size, f"{what}: point"), f"{what}: point")
+            dims = np.arange(n_dims) if con.dims is None else _dims(con.dims, n_dims, what)
+            point = _representable(
+                _vector(con.point, dims.size, f"{what}: point"), f"{what}: point"
+            )
             clash = out.pinned[node, dims] & (out.values[node, dims] != point)
             if clash.any():
                 dim = int(dims[clash][0])
@@ -189,15 +215,24 @@ def compile_constraints(
             out.values[node, dims] = point
         elif isinstance(con, BallConstraint):
             node = _node(con.index, n_nodes, what)
-            center = _finite(_vector(con.center, n_dims, f"{what}: center"), f"{what}: center")
-            radius = float(con.radius)
+            center = _representable(
+                _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
+            )
+            try:
+                radius = float(con.radius)
+            except (TypeError, ValueError):
+                radius = np.nan
             if not np.isfinite(radius) or radius < 0:
-                raise ConstraintError(f"{what}: radius must be finite and >= 0, got {con.radius}")
+                raise ConstraintError(
+                    f"{what}: radius must be a finite number >= 0, got {con.radius!r}"
+                )
             out.balls.append((node, center, radius))
         elif isinstance(con, BoxConstraint):
             node = _node(con.index, n_nodes, what)
-            center = _finite(_vector(con.center, n_dims, f"{what}: center"), f"{what}: center")
-            half = _finite(
+            center = _representable(
+                _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
+            )
+            half = _representable(
                 _vector(con.half_width, n_dims, f"{what}: half_width"), f"{what}: half_width"
             )
             if (half < 0).any():

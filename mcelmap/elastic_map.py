@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import logging
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from numbers import Real
 from typing import NamedTuple
 
 import numpy as np
@@ -14,6 +15,7 @@ from mcelmap.clustering import ClusterStatistics, NodeAssignment, cluster_statis
 from mcelmap.constraints import AnyConstraint, ConstraintSet, compile_constraints
 from mcelmap.demonstrations import (
     COORDINATE_SCALES,
+    DemonstrationSet,
     resample,
     stack_demonstrations,
     validate_demonstrations,
@@ -22,16 +24,21 @@ from mcelmap.energies import (
     Energies,
     approximation_residuals,
     demonstration_residuals,
-    edge_energy,
     energies,
-    rib_energy,
+    smoothing_energies,
 )
-from mcelmap.errors import ConfigurationError, NotFittedError, SingularSystemError
+from mcelmap.errors import (
+    ConfigurationError,
+    ConvergenceWarning,
+    NotFittedError,
+    SingularSystemError,
+)
 from mcelmap.problem import (
     ALL,
     ClusteredProblem,
     ConicSolver,
     EqualitySolver,
+    NodeOperators,
     make_solver,
     node_operators,
 )
@@ -42,8 +49,6 @@ from mcelmap.tuning import (
     weights_from_alphas,
 )
 from mcelmap.validation import DEFAULT_GAINS, HeldOutProblems, validated_search
-
-logger = logging.getLogger(__name__)
 
 #: Named weightings: "validated" chooses alpha and the smoothing gain by leaving one
 #: demonstration out (:mod:`mcelmap.validation`); "auto" is the paper's eq. (alphas);
@@ -56,6 +61,16 @@ _VALIDATED_ALPHA_SEARCH = (5, 1e-2)
 _FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
 INITS = ("mean", "first")
 SMOOTHING_UPDATES = ("initial", "every-iteration")
+
+
+def _real(value: object) -> float:
+    """``value`` as a float; NaN if it is not a real number, so that checks of it fail."""
+    if not isinstance(value, Real):
+        return np.nan
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond float64
+        return np.inf
 
 
 @dataclass(frozen=True)
@@ -134,7 +149,12 @@ class MCElmap:
         (the paper's equations: a 1000-sample demonstration's tangent is about 10 times and
         its Laplacian about 100 times smaller than a 100-node map's along the same curve).
     max_iter:
-        Bound on EM iterations (M-steps); ``converged_`` says whether the clustering settled.
+        Bound on EM iterations (M-steps); ``converged_`` says whether the clustering settled
+        (no sample changed node, the paper's test), and ``fit`` emits a
+        :class:`~mcelmap.ConvergenceWarning` when it did not. The default 10 stops every LASA
+        shape unsettled (the Cartesian map 2-21 % of the shape's size from the settled one on
+        six measured); 24 of the 25 settle within 800 iterations (median 268), and Leaf_1
+        ends in a two-cycle, one sample changing node back and forth.
     alpha_divisions, alpha_tol:
         The alpha search's initial grid (steps of 1 / alpha_divisions) and final step; by
         default 10 and 1e-3 for ``"auto"``, 5 and 0.01 for ``"validated"`` (whose grid is
@@ -197,7 +217,10 @@ class MCElmap:
                     f"got {self.weighting!r}"
                 )
         else:
-            w = np.asarray(self.weighting, dtype=np.float64)
+            try:
+                w = np.asarray(self.weighting, dtype=np.float64)
+            except (TypeError, ValueError):
+                w = np.empty(0)
             if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
                 raise ConfigurationError(
                     f"explicit weighting must be three finite weights >= 0 with a positive "
@@ -208,11 +231,11 @@ class MCElmap:
             if isinstance(value, str):
                 if value != "auto":
                     raise ConfigurationError(f"{name} must be 'auto' or a number, got {value!r}")
-            elif not (np.isfinite(value) and value >= 0):
+            elif not (np.isfinite(_real(value)) and value >= 0):
                 raise ConfigurationError(f"{name} must be 'auto' or a number >= 0, got {value!r}")
         for name in ("stretch_gain", "bend_gain"):
             value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
+            if not (np.isfinite(_real(value)) and value > 0):
                 raise ConfigurationError(f"{name} must be a number > 0, got {value!r}")
         try:
             gains = np.asarray(self.gains, dtype=np.float64)
@@ -222,12 +245,16 @@ class MCElmap:
             raise ConfigurationError(
                 f"gains must be a sequence of one or more numbers > 0, got {self.gains!r}"
             )
-        if self.smoothing_update not in SMOOTHING_UPDATES:
+        if not (
+            isinstance(self.smoothing_update, str) and self.smoothing_update in SMOOTHING_UPDATES
+        ):
             raise ConfigurationError(
                 f"smoothing_update must be one of {SMOOTHING_UPDATES}, "
                 f"got {self.smoothing_update!r}"
             )
-        if self.coordinate_scale not in COORDINATE_SCALES:
+        if not (
+            isinstance(self.coordinate_scale, str) and self.coordinate_scale in COORDINATE_SCALES
+        ):
             raise ConfigurationError(
                 f"coordinate_scale must be one of {COORDINATE_SCALES}, "
                 f"got {self.coordinate_scale!r}"
@@ -250,7 +277,10 @@ class MCElmap:
             if self.init == "first":
                 return resample(demos[0], m)
             return np.mean([resample(demo, m) for demo in demos], axis=0)
-        nodes = np.array(self.init, dtype=np.float64)
+        try:
+            nodes = np.array(self.init, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"init must be one of {INITS} or an array: {exc}") from exc
         if nodes.shape != (m, d) or not np.isfinite(nodes).all():
             raise ConfigurationError(
                 f"init array must be finite with shape ({m}, {d}), got shape {nodes.shape}"
@@ -267,28 +297,43 @@ class MCElmap:
 
         Runs Algorithm 1: E-step (nearest-node clustering), hyperparameter tuning (betas,
         alphas, weights, lambda, mu, as configured), M-step (eq. opt), until the clustering
-        no longer changes or ``max_iter`` M-steps have run.
+        no longer changes or ``max_iter`` M-steps have run. A fit that raises changes nothing:
+        the model keeps its previous fit, or stays unfitted.
         """
         self._check_params()
-        if self.weighting == "authors":
+        if self._weighting_is("authors"):
             return self._fit_authors(demos, constraints)
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]
         cons = compile_constraints(constraints, self.n_nodes, n_dims)
         initial = cons.apply(self._initial_nodes(demos))
-        self._data = stack_demonstrations(demos, self.n_nodes, self.coordinate_scale)
-        self._ops = node_operators(self.n_nodes)
-        self._ends = np.stack([demo[[0, -1]] for demo in demos])  # (N, 2, d)
-        self.n_features_in_ = n_dims
-        self._reference = initial
-        if self.weighting == "validated":
-            result = self._fit_validated(initial, cons)
+        inputs = _FitInputs(
+            data=stack_demonstrations(demos, self.n_nodes, self.coordinate_scale),
+            ops=node_operators(self.n_nodes),
+            ends=np.stack([demo[[0, -1]] for demo in demos]),
+            reference=initial,
+        )
+        if self._weighting_is("validated"):
+            result = self._fit_validated(inputs, cons)
         else:
-            result = self._expectation_maximization(initial, cons)
+            result = self._expectation_maximization(inputs, initial, cons)
+        if result.unsettled:
+            warnings.warn(
+                f"the EM stopped at max_iter={self.max_iter} with {result.unsettled} of "
+                f"{inputs.data.points.shape[0]} samples still changing node: the map has not "
+                f"settled (converged_ is False); raise max_iter for a settled map (the "
+                f"Cartesian EM settles 24 of the 25 LASA shapes within 800), or filter "
+                f"mcelmap.ConvergenceWarning to keep the truncated EM",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        # Only now, the fit having succeeded, is the fitted state replaced: a fit that raises
+        # leaves the previous one whole.
+        self.n_features_in_ = n_dims
         self.nodes_ = result.nodes
         self.history_ = result.history
         self.n_iter_ = len(result.history)
-        self.converged_ = result.converged
+        self.converged_ = result.unsettled == 0
         last = result.history[-1]
         self.weights_ = last.weights
         self.alphas_ = last.alphas
@@ -300,6 +345,7 @@ class MCElmap:
         self.energies_ = last.energies
         # The model a reproduction solves: the fitted map's clustering and hyperparameters.
         self._problem = result.problem
+        self._authors = None
         return self
 
     def reproduce(self, constraints: Iterable[AnyConstraint] | None = None) -> np.ndarray:
@@ -313,13 +359,10 @@ class MCElmap:
         """
         if not hasattr(self, "nodes_"):
             raise NotFittedError("this MCElmap is not fitted yet: call fit(demos) first")
-        if self.weighting == "authors":
+        if self._authors is not None:
             return self._authors.reproduce(constraints)
         cons = compile_constraints(constraints, self.n_nodes, self.n_features_in_)
-        return make_solver(cons).solve(
-            self._problem.band(self.weights_, self.stretch_, self.bend_),
-            self._problem.rhs_for(self.weights_),
-        )
+        return self._problem.solve(make_solver(cons), self.weights_, self.stretch_, self.bend_)
 
     def _fit_authors(
         self, demos: Sequence[np.ndarray] | np.ndarray, constraints: Iterable[AnyConstraint] | None
@@ -331,6 +374,7 @@ class MCElmap:
         """
         authors = AuthorsMCElmap(n_nodes=self.n_nodes, n_iter=self.max_iter).fit(demos, constraints)
         self._authors = authors
+        self._problem = None
         for name in (
             "nodes_", "history_", "n_iter_", "converged_", "weights_", "alphas_", "betas_",
             "stretch_", "bend_", "n_features_in_",
@@ -342,11 +386,12 @@ class MCElmap:
         return self
 
     # ------------------------------------------------------------------ the algorithm
-    def _fit_validated(self, initial: np.ndarray, cons: ConstraintSet) -> _EMResult:
+    def _fit_validated(self, inputs: _FitInputs, cons: ConstraintSet) -> _EMResult:
         """The validated tuning: a settled clustering, the held-out search on it, one solve.
 
         1. A Cartesian elastic map (gains ``stretch_gain``, ``bend_gain``) runs Algorithm 1
-           from ``initial``: its settled clustering says which samples each node stands for.
+           from the initial guess: its settled clustering says which samples each node stands
+           for.
         2. Alpha and the gain are chosen on that clustering by the held-out criterion of
            :mod:`mcelmap.validation`, whose held-out reproductions are solves on it.
         3. The map is eq. (opt) solved once on it with the chosen weights, lambda and mu,
@@ -362,19 +407,16 @@ class MCElmap:
             bend_gain=self.bend_gain, coordinate_scale=self.coordinate_scale,
             max_iter=self.max_iter,
         )  # fmt: skip
-        pilot._data, pilot._ops = self._data, self._ops
-        settled = pilot._expectation_maximization(initial, cons)
+        settled = pilot._expectation_maximization(inputs, inputs.reference, cons)
         stats = settled.problem.stats
-        betas = scaling_factors(demonstration_residuals(self._ops, stats, settled.nodes))
-        chosen = self._tune_validated(betas, stats)
-        problem = ClusteredProblem(self._ops, stats)
-        nodes = make_solver(cons).solve(
-            problem.band(chosen.weights, chosen.stretch, chosen.bend),
-            problem.rhs_for(chosen.weights),
-        )
+        ops = inputs.ops
+        betas = scaling_factors(demonstration_residuals(ops, stats, settled.nodes))
+        chosen = self._tune_validated(inputs, betas, stats)
+        problem = ClusteredProblem(ops, stats)
+        nodes = problem.solve(make_solver(cons), chosen.weights, chosen.stretch, chosen.bend)
         record = IterationRecord(
             iteration=len(settled.history) + 1,
-            energies=energies(self._ops, stats, nodes, chosen.weights, chosen.stretch, chosen.bend),
+            energies=energies(ops, stats, nodes, chosen.weights, chosen.stretch, chosen.bend),
             n_reassigned=0,
             weights=chosen.weights,
             stretch=chosen.stretch,
@@ -385,16 +427,18 @@ class MCElmap:
         return _EMResult(
             nodes=nodes,
             history=[*settled.history, record],
-            converged=settled.converged,
+            unsettled=settled.unsettled,
             betas=betas,
             problem=problem,
             gains=chosen.gains,
             validation_score=chosen.validation_score,
         )
 
-    def _expectation_maximization(self, nodes: np.ndarray, cons: ConstraintSet) -> _EMResult:
+    def _expectation_maximization(
+        self, inputs: _FitInputs, nodes: np.ndarray, cons: ConstraintSet
+    ) -> _EMResult:
         """Algorithm 1 from ``nodes``, tuning the hyperparameters at every iteration."""
-        data, ops, m = self._data, self._ops, self.n_nodes
+        data, ops, m = inputs.data, inputs.ops, self.n_nodes
         solver = make_solver(cons)
         assignment = NodeAssignment(data.points)
         labels = assignment.assign(nodes)
@@ -403,7 +447,6 @@ class MCElmap:
         fixed = self._fixed_weights()
         used = ALL if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
         betas = np.full(3, 1 / 3)
-        converged = False
         for iteration in range(1, self.max_iter + 1):
             stats = cluster_statistics(data, labels, m)
             problem = ClusteredProblem(ops, stats, used)
@@ -411,11 +454,8 @@ class MCElmap:
             # Fixed weights need betas only for the record: computed once, after the loop.
             if fixed is None:
                 betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
-            hyper = self._tune(betas, problem, stats, nodes, solver, hyper)
-            nodes = solver.solve(
-                problem.band(hyper.weights, hyper.stretch, hyper.bend),
-                problem.rhs_for(hyper.weights),
-            )
+            hyper = self._tune(inputs, betas, problem, stats, nodes, solver, hyper)
+            nodes = problem.solve(solver, hyper.weights, hyper.stretch, hyper.bend)
             new_labels = assignment.assign(nodes)
             reassigned = int(np.count_nonzero(new_labels != labels))
             history.append(
@@ -431,32 +471,30 @@ class MCElmap:
                 )
             )
             if reassigned == 0:
-                converged = True
                 break
             labels = new_labels
         if fixed is not None:
             betas = scaling_factors(demonstration_residuals(ops, stats, start))
-        if not converged:
-            logger.info(
-                "MC-Elmap EM reached max_iter=%d with %d samples still changing node",
-                self.max_iter,
-                history[-1].n_reassigned,
-            )
+        if reassigned:
             # The last M-step's clustering is not the fitted map's: reproduce() needs the latter.
             problem = ClusteredProblem(ops, cluster_statistics(data, new_labels, m), used)
         return _EMResult(
             nodes=nodes,
             history=history,
-            converged=converged,
+            unsettled=reassigned,
             betas=betas,
             problem=problem,
             gains=hyper.gains,
             validation_score=hyper.validation_score,
         )
 
+    def _weighting_is(self, name: str) -> bool:
+        # An explicit weighting may be an array, which == would compare element by element.
+        return isinstance(self.weighting, str) and self.weighting == name
+
     def _alpha_search(self) -> tuple[int, float]:
         """The alpha grid's divisions and the final step, defaults per weighting."""
-        validated = self.weighting == "validated"
+        validated = self._weighting_is("validated")
         divisions, tol = _VALIDATED_ALPHA_SEARCH if validated else _PAPER_ALPHA_SEARCH
         return (
             divisions if self.alpha_divisions is None else self.alpha_divisions,
@@ -471,6 +509,7 @@ class MCElmap:
 
     def _tune(
         self,
+        inputs: _FitInputs,
         betas: np.ndarray,
         problem: ClusteredProblem,
         stats: ClusterStatistics,
@@ -483,9 +522,7 @@ class MCElmap:
             terms = previous.smoothing_terms
         else:
             terms = _SmoothingTerms(
-                approximation_residuals(self._ops, stats, nodes),
-                edge_energy(nodes),
-                rib_energy(nodes),
+                approximation_residuals(inputs.ops, stats, nodes), *smoothing_energies(nodes)
             )
         gains = (float(self.stretch_gain), float(self.bend_gain))
 
@@ -496,7 +533,7 @@ class MCElmap:
         alphas, evaluations = None, 0
         if fixed is not None:
             weights = fixed
-        elif self.weighting == "beta-only":
+        elif self._weighting_is("beta-only"):
             alphas = np.full(3, 1 / 3)
             weights = weights_from_alphas(alphas, betas)
         else:
@@ -509,9 +546,9 @@ class MCElmap:
                 weights = weights_from_alphas(alphas, betas)
                 stretch, bend = smoothing(weights)
                 try:
-                    y = solver.solve(problem.band(weights, stretch, bend), problem.rhs_for(weights))
+                    y = problem.solve(solver, weights, stretch, bend)
                 except SingularSystemError:
-                    # alpha_X = 0 with nothing pinned leaves the map's position free: no map.
+                    # A singular candidate (alpha_X = 0 with nothing pinned) has no map.
                     return np.inf
                 return float(a @ (y * y).sum(axis=1) - 2.0 * (c * y).sum())
 
@@ -522,12 +559,14 @@ class MCElmap:
         stretch, bend = smoothing(weights)
         return _Hyperparameters(weights, stretch, bend, alphas, evaluations, terms, gains)
 
-    def _tune_validated(self, betas: np.ndarray, stats: ClusterStatistics) -> _Hyperparameters:
+    def _tune_validated(
+        self, inputs: _FitInputs, betas: np.ndarray, stats: ClusterStatistics
+    ) -> _Hyperparameters:
         """Alpha and the gain by the held-out criterion, for this clustering; eqs.
         (calc-lambda), (calc-mu) read the initial guess."""
-        reference = self._reference
+        reference = inputs.reference
         problems = HeldOutProblems(
-            self._ops, stats, self._ends, float((self._data.points**2).sum()), reference
+            inputs.ops, stats, inputs.ends, float((inputs.data.points**2).sum()), reference
         )
         divisions, tol = self._alpha_search()
         search = validated_search(
@@ -535,9 +574,7 @@ class MCElmap:
         )
         weights = weights_from_alphas(search.alphas, betas)
         terms = _SmoothingTerms(
-            approximation_residuals(self._ops, stats, reference),
-            edge_energy(reference),
-            rib_energy(reference),
+            approximation_residuals(inputs.ops, stats, reference), *smoothing_energies(reference)
         )
         gains = (search.gain, search.gain)
         stretch, bend = self._smoothing(weights, terms, gains)
@@ -557,6 +594,18 @@ class MCElmap:
             auto[0] if self.stretch == "auto" else float(self.stretch),
             auto[1] if self.bend == "auto" else float(self.bend),
         )
+
+
+@dataclass(frozen=True)
+class _FitInputs:
+    """What the EM and the tuning of one fit read: the stacked demonstrations, the map's
+    operators, each demonstration's (2, d) first and last sample (N, 2, d), and the initial
+    guess (M, d), where eqs. (calc-lambda), (calc-mu) read the map."""
+
+    data: DemonstrationSet
+    ops: NodeOperators
+    ends: np.ndarray
+    reference: np.ndarray
 
 
 class _SmoothingTerms(NamedTuple):
@@ -584,7 +633,7 @@ class _Hyperparameters:
 class _EMResult:
     nodes: np.ndarray
     history: list[IterationRecord]
-    converged: bool
+    unsettled: int  # samples that changed node after the last M-step: 0 once settled
     betas: np.ndarray
     problem: ClusteredProblem  # of the clustering of ``nodes``
     gains: tuple[float, float]

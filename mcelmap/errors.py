@@ -1,4 +1,4 @@
-"""Exceptions raised by :mod:`mcelmap`.
+"""Exceptions and warnings raised by :mod:`mcelmap`.
 
 Every error the library raises for bad input is a subclass of :class:`MCElmapError`, itself a
 :class:`ValueError`, so callers can catch one type and still get a message that names the
@@ -25,8 +25,9 @@ class InfeasibleConstraintsError(ConstraintError):
 
 
 class SingularSystemError(MCElmapError):
-    """The M-step has no unique solution (e.g. w_X = 0 with nothing pinning the map's position,
-    or nodes without data that no stretching or bending ties to the rest)."""
+    """The M-step has no unique solution: w_X = 0 with nothing pinning the map's position,
+    nodes without data that no stretching or bending ties to the rest, or lambda and mu so
+    large that the data terms are lost in rounding; the message says which."""
 
 
 class ConfigurationError(MCElmapError):
@@ -35,3 +36,10 @@ class ConfigurationError(MCElmapError):
 
 class NotFittedError(MCElmapError):
     """A method that needs a fitted model was called before :meth:`MCElmap.fit`."""
+
+
+class ConvergenceWarning(UserWarning):
+    """An EM stopped at its iteration bound before settling (as scikit-learn's warning of the
+    same name): MCElmap's clustering still changing after ``max_iter`` M-steps, or a GMM of
+    MCCB still improving after ``gmm_max_iter``. Not for ``weighting="authors"``, whose EM
+    runs a fixed number of iterations by design (the authors' code makes no test)."""

@@ -6,7 +6,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from mcelmap.constraints import Constraint, ConstraintSet, compile_constraints
+from mcelmap.constraints import Constraint, ConstraintSet, compile_constraints, constraint_list
 from mcelmap.demonstrations import resample
 from mcelmap.errors import ConfigurationError, ConstraintError, NotFittedError
 
@@ -22,7 +22,7 @@ def check_positive(value: object, name: str, *, allow_zero: bool = False) -> flo
     """``value`` as a finite float > 0 (>= 0 with ``allow_zero``), else ConfigurationError."""
     try:
         number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         number = np.nan
     if not np.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
         bound = ">= 0" if allow_zero else "> 0"
@@ -49,7 +49,7 @@ def pin_constraints(
         ``WorkspaceBounds``, or anything else), named by its class, or any error of
         :func:`~mcelmap.constraints.compile_constraints`.
     """
-    constraints = list(constraints or ())
+    constraints = constraint_list(constraints)
     for number, con in enumerate(constraints):
         if not isinstance(con, Constraint):
             raise ConstraintError(

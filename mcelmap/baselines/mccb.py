@@ -43,6 +43,7 @@ Weights, scales and spaces are ordered (position, gradient, Laplacian), like MC-
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -61,7 +62,13 @@ from mcelmap.baselines.alignment import align_to_reference, moving_average
 from mcelmap.baselines.gmm import GaussianMixture, fit_gmm, gmr
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import resample, validate_demonstrations
-from mcelmap.errors import ConfigurationError, DemonstrationError, SingularSystemError
+from mcelmap.energies import ROUNDING_DIFFERENCES
+from mcelmap.errors import (
+    ConfigurationError,
+    ConvergenceWarning,
+    DemonstrationError,
+    SingularSystemError,
+)
 
 SPACES: tuple[str, ...] = ("position", "gradient", "laplacian")
 
@@ -117,6 +124,11 @@ class CoordinateModel:
         z = np.einsum("rij,nrj->nri", self.factors, residual)
         return (z * z).sum(axis=(1, 2))
 
+    def rounding_cost(self, noise: float) -> float:
+        """The most that coordinates off by ``noise`` each (rounding) add to :meth:`cost`:
+        ``sum_t ||R_k(t)||_F^2 d noise^2``."""
+        return float((self.factors**2).sum() * self.means.shape[1] * noise**2)
+
     def quadratic(self) -> tuple[np.ndarray, np.ndarray, float]:
         """``(H, g, c)`` with ``c_k(y) = x^T H x - 2 g^T x + c`` for ``x = y.reshape(-1)``.
 
@@ -138,7 +150,10 @@ def _fit_space(
     tol: float,
     max_iter: int,
     seed: int,
+    noise: float,
 ) -> CoordinateModel:
+    """The GMM / GMR encoding of ``demos`` (N, M, d) in one space; ``noise`` is the rounding
+    error of a coordinate (:func:`coordinate_noise`)."""
     n, m, d = demos.shape
     rows = operator.shape[0]
     coords = (operator @ demos.transpose(1, 0, 2).reshape(m, n * d)).reshape(rows, n, d)
@@ -152,7 +167,15 @@ def _fit_space(
             f"the {name} space has {n} demonstration(s) x {rows} samples; use more nodes or "
             f"fewer components"
         )
-    model = fit_gmm(data, n_components, reg_covar=reg_covar, tol=tol, max_iter=max_iter, seed=seed)
+    model = fit_gmm(
+        data,
+        n_components,
+        reg_covar=reg_covar,
+        tol=tol,
+        max_iter=max_iter,
+        seed=seed,
+        noise=np.array([0.0, *np.full(d, noise)]),  # time is exact
+    )
     means, covariances = gmr(model, time)
     try:
         factors = np.linalg.cholesky(np.linalg.inv(covariances)).transpose(0, 2, 1)
@@ -161,6 +184,13 @@ def _fit_space(
             f"MCCB: the GMR covariance of the {name} space is not positive definite: {exc}"
         ) from exc
     return CoordinateModel(name, operator, model, means, covariances, factors)
+
+
+def coordinate_noise(demos: np.ndarray) -> float:
+    """The rounding error of the coordinates of ``demos`` (N, M, d): differences of positions
+    up to max|demos| (on straight lines their gradients vary by at most 0.8 eps max|demos|,
+    measured), so the threshold below which a spread is no spread."""
+    return float(ROUNDING_DIFFERENCES * np.finfo(np.float64).eps * np.abs(demos).max())
 
 
 class MCCB:
@@ -260,47 +290,73 @@ class MCCB:
 
     # ------------------------------------------------------------------ public API
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> MCCB:
-        """Preprocess, encode and balance the demonstrations (a list of (T_i, d) arrays)."""
+        """Preprocess, encode and balance the demonstrations (a list of (T_i, d) arrays).
+
+        A fit that raises changes nothing: the model keeps its previous fit, or stays
+        unfitted.
+        """
         fixed = self._check_params()
         demos = validate_demonstrations(demos)
-        self.n_features_in_ = demos[0].shape[1]
-        self.demos_ = self._preprocess(demos)
-        self.spaces_ = tuple(
+        preprocessed = self._preprocess(demos)
+        noise = coordinate_noise(preprocessed)
+        spaces = tuple(
             _fit_space(
                 name,
                 op,
-                self.demos_,
+                preprocessed,
                 self.n_components,
                 float(self.reg_covar),
                 float(self.gmm_tol),
                 int(self.gmm_max_iter),
                 int(self.seed),
+                noise,
             )
             for name, op in zip(SPACES, mccb_operators(self.n_nodes), strict=True)
         )
-        self.means_ = tuple(s.means for s in self.spaces_)
-        self.covariances_ = tuple(s.covariances for s in self.spaces_)
-        self.factors_ = tuple(s.factors for s in self.spaces_)
-        mean_costs = np.array([s.cost(self.demos_).mean() for s in self.spaces_])
-        if not (mean_costs > 0).all():
-            space = SPACES[int(np.argmin(mean_costs))]
+        for space in spaces:
+            if not space.gmm.converged:
+                warnings.warn(
+                    f"MCCB: the GMM EM of the {space.name} space stopped at gmm_max_iter="
+                    f"{self.gmm_max_iter} with its log-likelihood still changing by more than "
+                    f"gmm_tol={self.gmm_tol}; raise gmm_max_iter for a converged mixture",
+                    ConvergenceWarning,
+                    stacklevel=2,
+                )
+        mean_costs = np.array([s.cost(preprocessed).mean() for s in spaces])
+        rounding = np.array([s.rounding_cost(noise) for s in spaces])
+        if not (mean_costs > rounding).all():
+            k = int(np.argmax(mean_costs <= rounding))
             raise DemonstrationError(
-                f"MCCB: the demonstrations match their {space} GMR exactly (cost 0), so its "
-                f"scaling factor is undefined"
+                f"MCCB: the demonstrations match their {SPACES[k]} GMR to rounding error (mean "
+                f"cost {mean_costs[k]:.2g}, rounding alone {rounding[k]:.2g}), so its scaling "
+                f"factor is undefined; a straight, evenly sampled demonstration does this: use "
+                f"another method (e.g. 'cartesian' or 'lte') for it"
             )
-        self.scales_ = mean_costs / mean_costs.sum()
-        quads = [s.quadratic() for s in self.spaces_]
-        self._hessians = np.stack([q[0] for q in quads])  # (3, Md, Md)
-        self._gradients = np.stack([q[1] for q in quads])  # (3, Md)
-        self._constants = np.array([q[2] for q in quads])  # (3,)
+        quads = [s.quadratic() for s in spaces]
+        balance = _CostBalance(
+            scales=mean_costs / mean_costs.sum(),
+            hessians=np.stack([q[0] for q in quads]),
+            gradients=np.stack([q[1] for q in quads]),
+            constants=np.array([q[2] for q in quads]),
+        )
         if fixed is None:
-            self.weights_, self.meta_result_ = self._meta_optimise()
-            self.n_iter_ = int(self.meta_result_.nit)
-            self.converged_ = bool(self.meta_result_.success)
+            weights, meta_result = _meta_optimise(balance, preprocessed, int(self.meta_max_iter))
+            n_iter, converged = int(meta_result.nit), bool(meta_result.success)
         else:
-            self.weights_, self.meta_result_ = fixed, None
-            self.n_iter_, self.converged_ = 0, True
-        self.objective_ = self._meta_objective(self.weights_)
+            weights, meta_result, n_iter, converged = fixed, None, 0, True
+        objective = _meta_objective(balance, preprocessed, weights)
+        # Only now, the fit having succeeded, is the fitted state replaced.
+        self.n_features_in_ = demos[0].shape[1]
+        self.demos_ = preprocessed
+        self.spaces_ = spaces
+        self.means_ = tuple(s.means for s in spaces)
+        self.covariances_ = tuple(s.covariances for s in spaces)
+        self.factors_ = tuple(s.factors for s in spaces)
+        self.scales_ = balance.scales
+        self._balance = balance
+        self.weights_, self.meta_result_ = weights, meta_result
+        self.n_iter_, self.converged_ = n_iter, converged
+        self.objective_ = objective
         return self
 
     def reproduce(self, constraints: Sequence[Constraint] | None = None) -> np.ndarray:
@@ -312,7 +368,7 @@ class MCCB:
         """
         check_fitted(self, "weights_")
         cons = pin_constraints(constraints, self.n_nodes, self.n_features_in_, "MCCB")
-        x = self._solve(self.weights_, cons.pinned.reshape(-1), cons.values.reshape(-1))
+        x = self._balance.solve(self.weights_, cons.pinned.reshape(-1), cons.values.reshape(-1))
         return x.reshape(self.n_nodes, self.n_features_in_)
 
     def quadratic_form(
@@ -323,13 +379,25 @@ class MCCB:
         H is (M d, M d), g (M d,); ``weights`` defaults to ``weights_``.
         """
         check_fitted(self, "weights_")
-        coef = self._coefficients(self.weights_ if weights is None else weights)
-        return self._hessian(coef), self._gradient(coef), float(coef @ self._constants)
+        if weights is None:
+            return self._balance.form(self.weights_)
+        try:
+            w = np.asarray(weights, dtype=np.float64)
+        except (TypeError, ValueError):
+            w = np.empty(0)
+        if w.shape != (3,) or not np.isfinite(w).all():
+            raise ConfigurationError(
+                f"weights must be three finite numbers (w_pos, w_grad, w_lap), got {weights!r}"
+            )
+        return self._balance.form(w)
 
     def costs(self, path: np.ndarray) -> np.ndarray:
         """(3,) the unscaled costs c_k of one path (M, d), k = position, gradient, Laplacian."""
         check_fitted(self, "weights_")
-        path = np.asarray(path, dtype=np.float64)
+        try:
+            path = np.asarray(path, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise DemonstrationError(f"path must be a numeric (M, d) array: {exc}") from exc
         if path.shape != (self.n_nodes, self.n_features_in_):
             raise DemonstrationError(
                 f"path must have shape ({self.n_nodes}, {self.n_features_in_}), got {path.shape}"
@@ -347,16 +415,33 @@ class MCCB:
             out = np.stack([moving_average(demo, int(self.smoothing_span)) for demo in out])
         return out
 
+
+@dataclass(frozen=True)
+class _CostBalance:
+    """``sum_k w_k c_k(y) / s_k`` as a quadratic in x = y.reshape(-1) (time-major): the (3,)
+    scales s_k, and the (H, g, c) of each c_k stacked, hessians (3, M d, M d), gradients
+    (3, M d), constants (3,)."""
+
+    scales: np.ndarray
+    hessians: np.ndarray
+    gradients: np.ndarray
+    constants: np.ndarray
+
+    def form(self, weights: Sequence[float]) -> tuple[np.ndarray, np.ndarray, float]:
+        """(H, g, c) of the weighted sum for (3,) weights."""
+        coef = self._coefficients(weights)
+        return self._hessian(coef), self._gradient(coef), float(coef @ self.constants)
+
     def _coefficients(self, weights: Sequence[float]) -> np.ndarray:
-        return np.asarray(weights, dtype=np.float64) / self.scales_
+        return np.asarray(weights, dtype=np.float64) / self.scales
 
     def _hessian(self, coef: np.ndarray) -> np.ndarray:
-        return np.tensordot(coef, self._hessians, axes=1)
+        return np.tensordot(coef, self.hessians, axes=1)
 
     def _gradient(self, coef: np.ndarray) -> np.ndarray:
-        return np.tensordot(coef, self._gradients, axes=1)
+        return np.tensordot(coef, self.gradients, axes=1)
 
-    def _solve(self, weights: np.ndarray, pinned: np.ndarray, values: np.ndarray) -> np.ndarray:
+    def solve(self, weights: np.ndarray, pinned: np.ndarray, values: np.ndarray) -> np.ndarray:
         """Minimiser x (M d,) or (M d, K) with x[pinned] = values[pinned] (one or K columns)."""
         coef = self._coefficients(weights)
         hessian, gradient = self._hessian(coef), self._gradient(coef)
@@ -372,34 +457,44 @@ class MCCB:
         try:
             factor = sla.cho_factor(hessian[np.ix_(free, free)], check_finite=False)
         except np.linalg.LinAlgError as exc:
+            cause = (
+                "w_pos = 0 needs pinned nodes"
+                if weights[0] == 0
+                else "the weighted costs leave it singular to working precision"
+            )
             raise SingularSystemError(
                 f"MCCB: the reproduction problem has no unique solution for weights "
-                f"{np.round(weights, 6).tolist()} (w_pos = 0 needs pinned nodes): {exc}"
+                f"{np.round(weights, 6).tolist()} ({cause}): {exc}"
             ) from exc
         x[free] = sla.cho_solve(factor, rhs, check_finite=False)
         return x
 
-    def _meta_objective(self, weights: np.ndarray) -> float:
-        """J(w): SSE of the reproductions pinned to each demonstration's first and last
-        samples, against those demonstrations."""
-        n, m, d = self.demos_.shape
-        pinned = np.zeros((m, d), dtype=bool)
-        pinned[[0, -1]] = True
-        values = self.demos_.reshape(n, m * d).T  # (M d, N); only the pinned rows are used
-        paths = self._solve(np.clip(weights, 0.0, None), pinned.reshape(-1), values)
-        return float(((paths - values) ** 2).sum())
 
-    def _meta_optimise(self) -> tuple[np.ndarray, OptimizeResult]:
-        start = np.full(3, 1.0 / 3.0)
-        scale = self._meta_objective(start)
-        scale = scale if scale > 0 else 1.0
-        result = minimize(
-            lambda w: self._meta_objective(w) / scale,
-            start,
-            method="SLSQP",
-            bounds=[(0.0, 1.0)] * 3,
-            constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": np.ones_like}],
-            options={"maxiter": int(self.meta_max_iter), "ftol": 1e-10},
-        )
-        weights = np.clip(result.x, 0.0, 1.0)
-        return weights / weights.sum(), result
+def _meta_objective(balance: _CostBalance, demos: np.ndarray, weights: np.ndarray) -> float:
+    """J(w): SSE of the reproductions pinned to each preprocessed demonstration's (N, M, d)
+    first and last samples, against those demonstrations."""
+    n, m, d = demos.shape
+    pinned = np.zeros((m, d), dtype=bool)
+    pinned[[0, -1]] = True
+    values = demos.reshape(n, m * d).T  # (M d, N); only the pinned rows are used
+    paths = balance.solve(np.clip(weights, 0.0, None), pinned.reshape(-1), values)
+    return float(((paths - values) ** 2).sum())
+
+
+def _meta_optimise(
+    balance: _CostBalance, demos: np.ndarray, max_iter: int
+) -> tuple[np.ndarray, OptimizeResult]:
+    """The weights minimising J by SLSQP from the uniform ones, and scipy's result."""
+    start = np.full(3, 1.0 / 3.0)
+    scale = _meta_objective(balance, demos, start)
+    scale = scale if scale > 0 else 1.0
+    result = minimize(
+        lambda w: _meta_objective(balance, demos, w) / scale,
+        start,
+        method="SLSQP",
+        bounds=[(0.0, 1.0)] * 3,
+        constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": np.ones_like}],
+        options={"maxiter": max_iter, "ftol": 1e-10},
+    )
+    weights = np.clip(result.x, 0.0, 1.0)
+    return weights / weights.sum(), result
