@@ -20,10 +20,11 @@ import json
 import logging
 import re
 import sys
+import warnings
 from dataclasses import dataclass
 
 from mcelmap.baselines import ALL_METHODS, check_method_params
-from mcelmap.errors import ConfigurationError
+from mcelmap.errors import ConfigurationError, ConvergenceWarning
 
 log = logging.getLogger(__name__)
 
@@ -44,6 +45,14 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         ):
             return text
         return f"{text} (default: %(default)s)" if text else "default: %(default)s"
+
+
+def expect_truncated_em() -> None:
+    """The jobs fit with the EM stopped at its ``max_iter`` (the paper's 10 iterations) on
+    purpose and record whether it settled (``converged``/``n_iter`` in LASA's results, the
+    ``EM iterations`` of the RAIL fit tables): the ConvergenceWarning each fit would raise is
+    not repeated on the console (nor in forked workers, which inherit the filter)."""
+    warnings.filterwarnings("ignore", category=ConvergenceWarning)
 
 
 def parse_names(text: str, valid: tuple[str, ...], flag: str) -> tuple[str, ...]:

@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from experiments.cli import HelpFormatter, parse_names
+from experiments.cli import HelpFormatter, expect_truncated_em, parse_names
 from experiments.code_version import code_version
 from experiments.data import mccb_reference
 from experiments.data.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
@@ -491,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    expect_truncated_em()
     try:
         try:
             if argv[:1] == ["mccb-check"]:

@@ -64,7 +64,13 @@ from pathlib import Path
 import numpy as np
 
 from experiments import capture
-from experiments.cli import HelpFormatter, MethodSpec, fail, parse_method_specs
+from experiments.cli import (
+    HelpFormatter,
+    MethodSpec,
+    expect_truncated_em,
+    fail,
+    parse_method_specs,
+)
 from experiments.code_version import code_version
 from experiments.data import rail as rail_data
 from experiments.episodes import (
@@ -582,6 +588,7 @@ def parse_options(argv: list[str]) -> JobOptions:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    expect_truncated_em()
     if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
         argv = ["run", *argv]
     if argv[0] in ("download", "summary", "-h", "--help"):

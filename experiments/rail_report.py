@@ -398,6 +398,15 @@ def _grouping_text(options, fits: dict) -> str:
     return "\n".join(lines)
 
 
+def _em_text(model: object) -> str:
+    """``"10 (unsettled)"``: the EM iterations of a fit and whether it settled; "" for a
+    method without an EM."""
+    n_iter = getattr(model, "n_iter_", None)
+    if n_iter is None:
+        return ""
+    return f"{n_iter}" + ("" if getattr(model, "converged_", True) else " (unsettled)")
+
+
 def fit_table_cells(summary: dict) -> dict[str, str]:
     """A fit's hyperparameters as report cells: w, alpha, beta, lambda, mu, gains, RMS."""
     return {
@@ -512,7 +521,7 @@ def write_report(
     fit_rows = [
         {"group": g, "method": m, "config": c, "start pose": s,
          "demonstrations": len(v["train"]), "fit seconds": f"{v['seconds']:.3f}",
-         **fit_table_cells(fit_summary(v["model"]))}
+         **fit_table_cells(fit_summary(v["model"])), "EM iterations": _em_text(v["model"])}
         for (g, c, s, m), v in sorted(fits.items(), key=lambda kv: (_group_rank(kv[0][0]),
                                                                     kv[0][3], *kv[0][1:3]))
     ]  # fmt: skip

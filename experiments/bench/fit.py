@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from experiments.bench.report import write_readme
+from experiments.cli import expect_truncated_em
 from experiments.data.lasa import PAPER_SHAPES, load_shape, paper_constraints
 from experiments.files import write_text_atomically
 from experiments.provenance import provenance
@@ -190,6 +191,7 @@ def print_report(shapes_result: dict, growth: dict | None) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    expect_truncated_em()
     parser = argparse.ArgumentParser(prog="python -m experiments.bench fit", description=__doc__)
     parser.add_argument("--shapes", default=",".join(PAPER_SHAPES),
                         help="comma-separated LASA shapes (default: the paper's 25)")  # fmt: skip
