@@ -342,20 +342,35 @@ def test_a_crashed_task_is_its_own_result_and_the_rest_run():
 def test_a_killed_worker_is_that_episodes_row_and_the_sweep_goes_on(tmp_path):
     out = tmp_path / "press"
     job, workers = _running_job(out)
-    victim = min(workers)
-    os.kill(victim, signal.SIGKILL)
+    os.kill(_busiest(workers), signal.SIGKILL)
     _, err = job.communicate(timeout=180)
     assert job.returncode == 0, err
     rows = _read_rows(out / "results.csv")
     assert len(rows) == 24
     crashed = [r for r in rows if r["crashed"] == "True"]
-    assert len(crashed) == 1 and crashed[0]["reason"] == "crashed: worker killed by SIGKILL"
+    # A worker killed in the instant between two episodes loses no episode (the unit test
+    # above covers the crash row deterministically); one killed while busy loses its episode.
+    assert len(crashed) <= 1
+    if crashed:
+        assert crashed[0]["reason"] == "crashed: worker killed by SIGKILL"
     # The rerun runs the crashed episode again, and only it.
     rerun = subprocess.run(_job_argv(out), cwd=out.parent, capture_output=True, text=True,
                            timeout=180)  # fmt: skip
     assert rerun.returncode == 0, rerun.stderr
-    assert "1 episodes run" in rerun.stdout
+    assert f"{len(crashed)} episodes run" in rerun.stdout
     assert not any(r["crashed"] == "True" for r in _read_rows(out / "results.csv"))
+
+
+def _busiest(pids: set[int]) -> int:
+    """The process that used the most CPU over the next 0.2 s (a worker inside an episode)."""
+
+    def cpu(pid: int) -> int:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return int(fields[11]) + int(fields[12])  # utime + stime, clock ticks
+
+    before = {pid: cpu(pid) for pid in pids}
+    time.sleep(0.2)
+    return max(pids, key=lambda pid: cpu(pid) - before[pid])
 
 
 # ------------------------------------------------------------------ 6. command line
