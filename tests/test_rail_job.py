@@ -304,3 +304,27 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
         f"{spec}\nconfiguration 0, per start pose (starts 0, 1, 2)"
     )
     assert rail_report._panel_title("placement", spec, 1, fits).endswith(", per placement")
+
+
+@needs_data
+def test_a_report_defines_its_terms_and_records_its_provenance(tmp_path):
+    import json
+
+    import mujoco
+
+    out = tmp_path / "reach"
+    argv = ["--skill", "reach", "--smoke", "--mode", "kinematic", "--method", "cartesian",
+            "--data-dir", str(DATA), "--out", str(out), "--jobs", "1"]  # fmt: skip
+    assert rail.main(argv) == 0
+    readme = (out / "README.md").read_text()
+    for words in ("## Terms", "**success**", "within 30 mm of the target's centre", "**valid**",
+                  "**stopped**", "**crashed**", "lengths in m, forces in N"):  # fmt: skip
+        assert words in readme
+    run = json.loads((out / "run.json").read_text())
+    # The command is the job's own arguments (not pytest's), as typed.
+    assert run["command"] == "python -m experiments.rail " + " ".join(argv)
+    assert f"`{run['command']}`" in readme
+    assert run["packages"]["mujoco"] == mujoco.__version__
+    assert run["code_version"].startswith("0.") and run["date_utc"].endswith("+00:00")
+    assert run["git_commit"] or run["mcelmap_version"]
+    assert run["machine"]["cpus"] >= 1 and run["episodes"] == rail.SMOKE_EPISODES
