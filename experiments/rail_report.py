@@ -650,7 +650,12 @@ def write_index(root: Path) -> Path:
                     continue
                 ok = sum(r["success"] == "True" for r in group_rows)
                 stopped = sum(bool(r["reason"]) for r in group_rows)
-                note = f" ({stopped} stopped)" if stopped else ""
+                invalid = sum(
+                    r.get("completed") == "True" and r.get("valid") == "False" for r in group_rows
+                )
+                notes = [f"{n} {what}" for n, what in ((stopped, "stopped"), (invalid, "invalid"))
+                         if n]  # fmt: skip
+                note = f" ({', '.join(notes)})" if notes else ""
                 success[method][column] = f"{ok}/{len(group_rows)}{note}"
     table = markdown_table(
         [{"method": m, **{c: success[m].get(c, "") for c in columns}} for m in sorted(success)]
@@ -660,7 +665,9 @@ def write_index(root: Path) -> Path:
     path.write_text(
         "# RAIL benchmark\n\nRebuilt by `python -m experiments.rail summary` from the per-skill "
         "runs below (each rebuilt by the command at the top of its README). Successful episodes "
-        "per method (stopped: the episode ended early, e.g. the arm could not follow the path), "
+        "per method (stopped: the episode ended early, e.g. the arm could not follow the path; "
+        "invalid: it ran to its end but the arm did not follow the planned path, e.g. IK "
+        "failures, so it is not a success), "
         "per skill and training grouping: per start pose (`--group start`, one model per "
         "object placement and start pose, the paper's protocol) or per placement (`--group "
         "placement`, one model over all start poses).\n\n"
