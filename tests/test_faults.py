@@ -143,6 +143,16 @@ def test_rows_of_other_code_are_dropped_only_when_asked(tmp_path):
     assert [r["code_version"] for r in table.rows] == ["new"]
 
 
+@needs_data
+def test_a_rerun_never_overwrites_an_earlier_recording(tmp_path):
+    out, record = tmp_path / "reach", tmp_path / "reach.rrd"
+    assert rail.main(_smoke(out, "--record", str(record))) == 0
+    first = record.read_bytes()
+    assert rail.main(_smoke(out, "--record", str(record), "--force")) == 0
+    assert record.read_bytes() == first
+    assert (tmp_path / "reach-2.rrd").stat().st_size > 0
+
+
 # ------------------------------------------------------------------ 2. partial runs
 
 
