@@ -6,6 +6,10 @@ parameter to the method before it::
 
     mc-elmap:stretch_gain=1,n_nodes=150,cartesian,mccb:n_components=3
 
+A method is a name of :data:`mcelmap.baselines.ALL_METHODS` or a plug-in, any class with
+``fit(demos)`` and ``reproduce(constraints)`` named ``package.module:ClassName`` (parameters
+after a second colon: ``my_pkg.methods:MeanPath:n_nodes=50``).
+
 Commas inside brackets or quotes do not split (``weighting=(1,0,0)``). Values are Python
 literals (int, float, bool, None, strings, tuples) read by :func:`ast.literal_eval`; anything
 else is kept as the raw string (``init=first``). Keys and values are checked against the class
@@ -23,7 +27,7 @@ import sys
 import warnings
 from dataclasses import dataclass
 
-from mcelmap.baselines import ALL_METHODS, check_method_params
+from mcelmap.baselines import ALL_METHODS, check_method_params, is_plugin
 from mcelmap.errors import ConfigurationError, ConvergenceWarning
 
 log = logging.getLogger(__name__)
@@ -166,8 +170,12 @@ def parse_method_specs(
         if not eq or ":" in key:  # a new method: "name" or "name:key=value"
             name, _, first = item.partition(":")
             name = name.strip()
-            if name not in valid:
-                raise fail(f"{flag}: unknown method {name!r}; choose from all, {', '.join(valid)}")
+            head, _, rest = first.partition(":")
+            if name not in valid and is_plugin(f"{name}:{head.strip()}"):  # module:Class[:k=v]
+                name, first = f"{name}:{head.strip()}", rest
+            if name not in valid and not is_plugin(name):
+                raise fail(f"{flag}: unknown method {name!r}; choose from all, {', '.join(valid)}"
+                           ", or a plug-in package.module:ClassName")  # fmt: skip
             methods.append((name, {}))
             if not first.strip():
                 continue

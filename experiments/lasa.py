@@ -64,7 +64,8 @@ from experiments.outputs import OutputError, check_output_dir, run_folder
 from experiments.provenance import command_line, write_run_info
 from experiments.results import ResultsTable
 from mcelmap import Constraint
-from mcelmap.baselines import ALL_METHODS, PathMethod, make_method
+from mcelmap.baselines import ALL_METHODS, PathMethod, is_plugin, make_method
+from mcelmap.errors import ConfigurationError
 from mcelmap.metrics import angular_similarity, dtw, frechet, jerk, sse, swept_area
 
 log = logging.getLogger(__name__)
@@ -191,6 +192,21 @@ def _shape_task(task: tuple[str, tuple[str, ...], str]) -> list[dict]:
     return [{**row, "code_version": version} for row in run_shape(shape, methods, protocol)]
 
 
+def parse_methods(text: str) -> tuple[str, ...]:
+    """``--methods``: names of :data:`ALL_METHODS` or plug-ins (``package.module:ClassName``,
+    checked by importing them); anything else exits with one line."""
+    names = tuple(s.strip() for s in text.split(",") if s.strip())
+    plugins = [n for n in names if n not in ALL_METHODS and is_plugin(n)]
+    for name in plugins:
+        try:
+            make_method(name, n_nodes=N_NODES)
+        except ConfigurationError as exc:
+            raise UsageError(f"--methods: {exc}") from None
+    builtin = ",".join(n for n in names if n not in plugins)
+    valid = parse_names(builtin, ALL_METHODS, "--methods") if builtin else ()
+    return tuple(n for n in names if n in plugins or n in valid)
+
+
 def default_out(args: argparse.Namespace, part: str) -> Path:
     """``reports/lasa`` for the full run of ``part`` (every shape and method), else a run
     folder named after the options."""
@@ -211,7 +227,7 @@ def run_experiment(args: argparse.Namespace) -> int:
     shapes = QUICK_SHAPES if args.quick else PAPER_SHAPES
     if args.shapes:
         shapes = parse_names(args.shapes, PAPER_SHAPES, "--shapes")
-    methods = parse_names(args.methods, ALL_METHODS, "--methods") if args.methods else ALL_METHODS
+    methods = parse_methods(args.methods) if args.methods else ALL_METHODS
     methods = tuple(dict.fromkeys(methods))
     folder = args.out / args.protocol
     table = ResultsTable(folder / "results.csv", COLUMNS, KEY_COLUMNS)
@@ -290,7 +306,9 @@ def run_experiment(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - started
     rows = sorted((r for r in table.rows if r["code_version"] == version), key=row_order)
     all_shapes = tuple(s for s in PAPER_SHAPES if any(r["shape"] == s for r in rows))
-    all_methods = tuple(m for m in ALL_METHODS if any(r["method"] == m for r in rows))
+    present = list(dict.fromkeys(r["method"] for r in rows))
+    all_methods = (*(m for m in ALL_METHODS if m in present),
+                   *(m for m in present if m not in ALL_METHODS))  # plug-ins last  # fmt: skip
     plot_protocol(rows, all_shapes, all_methods, folder, args.protocol)
     write_run_info(
         folder,

@@ -224,3 +224,47 @@ def test_smoke_run_echoes_the_spec_and_the_grouping(tmp_path, group):
     text = (out / "README.md").read_text()
     assert "cartesian:stretch_gain=1" in text and f"`--group {group}`" in text
     assert "`MCElmap(weighting='cartesian', stretch_gain=1)`" in text
+
+
+# ------------------------------------------------------------------ plug-in methods
+
+
+def test_a_plug_in_method_is_parsed_with_its_parameters():
+    (spec,) = parse_method_specs("plugin_methods:StraightLine:n_nodes=50")
+    assert (spec.name, spec.kwargs) == ("plugin_methods:StraightLine", {"n_nodes": 50})
+    assert parse_method_specs(spec.spec) == (spec,)  # the canonical spec parses back
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("no_such_module:Thing", ["cannot import module 'no_such_module'", "PYTHONPATH"]),
+        ("plugin_methods:Missing", ["has no class 'Missing'"]),
+        ("plugin_methods:NoReproduce", ["NoReproduce lacks reproduce", "PathMethod"]),
+        ("plugin_methods:StraightLine:alpha=1", ["unknown parameter 'alpha'", "n_nodes"]),
+    ],
+)
+def test_a_bad_plug_in_is_a_one_line_error(text, words, capsys):
+    with pytest.raises(SystemExit) as info:
+        rail.main(["--skill", "press", "--method", text])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    for word in words:
+        assert word in err
+
+
+@needs_data
+def test_a_plug_in_method_runs_through_the_job_and_its_report(tmp_path):
+    out = tmp_path / "reach"
+    argv = ["--skill", "reach", "--smoke", "--mode", "kinematic", "--method",
+            "plugin_methods:StraightLine:n_nodes=40,cartesian", "--data-dir", str(DATA),
+            "--out", str(out), "--jobs", "2"]  # fmt: skip
+    assert rail.main(argv) == 0
+    with open(out / "results.csv", newline="") as handle:
+        rows = list(csv.DictReader(handle))
+    methods = [r["method"] for r in rows]
+    assert methods.count("plugin_methods:StraightLine:n_nodes=40") == rail.SMOKE_EPISODES
+    assert all(r["completed"] == "True" for r in rows)
+    readme = (out / "README.md").read_text()
+    assert "| plugin_methods:StraightLine:n_nodes=40 | StraightLine |" in readme

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import importlib.util
 import inspect
+import re
 from collections.abc import Mapping, Sequence
 from typing import Protocol, runtime_checkable
 
@@ -48,7 +49,11 @@ from mcelmap.errors import ConfigurationError, MCElmapError
 
 @runtime_checkable
 class PathMethod(Protocol):
-    """What the experiments need of a method: ``fit`` demonstrations, ``reproduce`` a path."""
+    """What the experiments need of a method: ``fit`` demonstrations, ``reproduce`` a path.
+
+    Any class with these two methods is a method: give it to :func:`make_method` (and the
+    jobs' ``--method``) as ``"package.module:ClassName"`` (a plug-in); its constructor's
+    parameters are its parameters, ``n_nodes`` and ``seed`` passed when it takes them."""
 
     def fit(self, demos: Sequence[np.ndarray]) -> PathMethod:
         """Learn from demonstrations, a list of (T_i, d) arrays; returns self."""
@@ -91,8 +96,44 @@ PER_NODE_METHODS: tuple[str, ...] = tuple(
 ALL_METHODS: tuple[str, ...] = (*METHODS, *PER_NODE_METHODS)
 
 
+#: A plug-in method's name: ``module.path:ClassName``.
+_IDENTIFIER = r"[A-Za-z_][A-Za-z0-9_]*"
+_PLUGIN = re.compile(rf"^({_IDENTIFIER}(?:\.{_IDENTIFIER})*):({_IDENTIFIER})$")
+
+
+def is_plugin(name: object) -> bool:
+    """Whether ``name`` names a plug-in method, ``"package.module:ClassName"``."""
+    return isinstance(name, str) and _PLUGIN.match(name) is not None
+
+
+def _plugin_class(name: str) -> type:
+    """The class a plug-in name names, imported; checked to have ``fit`` and ``reproduce``."""
+    module_name, class_name = _PLUGIN.match(name).groups()
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # noqa: BLE001 - any failure to import is the user's to see
+        raise ConfigurationError(
+            f"method {name!r}: cannot import module {module_name!r} ({type(exc).__name__}: "
+            f"{exc}); is it installed or on PYTHONPATH?"
+        ) from None
+    cls = getattr(module, class_name, None)
+    if not isinstance(cls, type):
+        raise ConfigurationError(f"method {name!r}: module {module_name!r} has no class "
+                                 f"{class_name!r}")  # fmt: skip
+    missing = [m for m in ("fit", "reproduce") if not callable(getattr(cls, m, None))]
+    if missing:
+        raise ConfigurationError(
+            f"method {name!r}: {class_name} lacks {' and '.join(missing)}; a method needs "
+            "fit(demos) -> self and reproduce(constraints) -> (M, d) path "
+            "(mcelmap.baselines.PathMethod)"
+        )
+    return cls
+
+
 def _method_class(name: str) -> tuple[type, dict]:
     """The class :func:`make_method` builds for ``name`` and the name's preset arguments."""
+    if is_plugin(name):
+        return _plugin_class(name), {}
     if name in PER_NODE_METHODS:
         base = _ELMAP_WEIGHTINGS[name.removesuffix(PER_NODE_SUFFIX)]
         return MCElmap, {**_elmap_preset(base), "coordinate_scale": "per-node"}
@@ -128,12 +169,13 @@ def method_parameters(name: str) -> tuple[str, ...]:
 
 
 def _check_name(name: str) -> None:
-    if not isinstance(name, str) or name not in ALL_METHODS:
+    if not isinstance(name, str) or (name not in ALL_METHODS and not is_plugin(name)):
         hint = ""
         if isinstance(name, str) and name in _OPTIONAL:
             hint = " (it needs the movement_primitives and pytransform3d packages)"
         raise ConfigurationError(
-            f"unknown method {name!r}{hint}; valid methods: {', '.join(ALL_METHODS)}"
+            f"unknown method {name!r}{hint}; valid methods: {', '.join(ALL_METHODS)}, or a "
+            "plug-in 'package.module:ClassName'"
         )
 
 
@@ -167,10 +209,14 @@ def make_method(
             f"{name}: unknown parameter {', '.join(map(repr, unknown))}; "
             f"allowed: {', '.join(allowed)}"
         )
-    defaults: dict[str, object] = {"n_nodes": n_nodes}
-    if "seed" in allowed:
-        defaults["seed"] = seed
-    return cls(**{**defaults, **preset, **params})
+    defaults = {k: v for k, v in (("n_nodes", n_nodes), ("seed", seed)) if k in allowed}
+    if not is_plugin(name):
+        return cls(**{**defaults, **preset, **params})
+    try:
+        return cls(**{**defaults, **params})
+    except Exception as exc:  # noqa: BLE001 - a plug-in's constructor is the user's code
+        raise ConfigurationError(f"method {name!r}: its constructor failed: "
+                                 f"{type(exc).__name__}: {exc}") from None  # fmt: skip
 
 
 # Demonstrations a method without a parameter check is fitted to by check_method_params.
@@ -214,6 +260,8 @@ def check_method_params(
     """
     params = dict(params or {})
     model = make_method(name, n_nodes=n_nodes, seed=seed, params=params)
+    if is_plugin(name):  # its values are its own to check, at fit
+        return model
     problem = _value_problem(make_method(name, n_nodes=n_nodes, seed=seed, params=params))
     if problem is None:
         return model
@@ -235,6 +283,7 @@ __all__ = [
     "PER_NODE_METHODS",
     "PathMethod",
     "check_method_params",
+    "is_plugin",
     "make_method",
     "method_parameters",
 ]
