@@ -55,7 +55,6 @@ from tqdm import tqdm
 from experiments.cli import HelpFormatter, expect_truncated_em, parse_names
 from experiments.code_version import code_version
 from experiments.data import mccb_reference
-from experiments.data.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
 from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks
 from experiments.files import write_csv_atomically
 from experiments.fit_summary import FIT_COLUMNS, fit_summary
@@ -66,6 +65,7 @@ from experiments.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, PathMethod, is_plugin, make_method
 from mcelmap.errors import ConfigurationError
+from mcelmap.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
 from mcelmap.metrics import angular_similarity, dtw, frechet, jerk, sse, swept_area
 
 log = logging.getLogger(__name__)

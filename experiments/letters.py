@@ -31,7 +31,6 @@ import numpy as np  # noqa: E402
 
 from experiments import capture  # noqa: E402
 from experiments.code_version import code_version  # noqa: E402
-from experiments.data.lasa import load_shape, paper_constraints  # noqa: E402
 from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
 from experiments.episodes import (  # noqa: E402
     KEY_COLUMNS,
@@ -50,6 +49,7 @@ from experiments.outputs import free_path  # noqa: E402
 from experiments.provenance import command_line, write_run_info  # noqa: E402
 from experiments.results import ResultsTable  # noqa: E402
 from mcelmap.baselines import make_method  # noqa: E402
+from mcelmap.lasa import load_shape, paper_constraints  # noqa: E402
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample  # noqa: E402
 
 log = logging.getLogger(__name__)

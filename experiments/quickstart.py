@@ -15,8 +15,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.cli import HelpFormatter, expect_truncated_em
-from experiments.data.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
 from mcelmap.baselines import make_method  # noqa: E402
+from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
 from mcelmap.metrics import frechet  # noqa: E402
 
 #: Method names (:mod:`mcelmap.baselines`) and line styles that keep coinciding paths visible.

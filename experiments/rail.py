@@ -535,7 +535,7 @@ def parse_options(argv: list[str]) -> JobOptions:
     if args.letter and args.skill != "write":
         parser.error("--letter needs --skill write")
     if args.letter:
-        from experiments.data.lasa import UnknownShapeError, load_shape
+        from mcelmap.lasa import UnknownShapeError, load_shape
 
         try:
             load_shape(args.letter)

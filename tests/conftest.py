@@ -10,7 +10,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from experiments.data.lasa import load_shape  # noqa: E402
+from mcelmap.lasa import load_shape  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from synthetic import random_demos
 
-from experiments.data.lasa import paper_constraints
 from mcelmap import ConfigurationError, Constraint, MCElmapError, NotFittedError
 from mcelmap.authors import AuthorsIterationRecord, AuthorsMCElmap, douglas_peucker_points
+from mcelmap.lasa import paper_constraints
 
 RAIL_DIR = Path(os.environ.get("MCELMAP_RAIL_DIR", "/work/shared/data/rail"))
 

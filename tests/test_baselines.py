@@ -9,7 +9,6 @@ import scipy.sparse as sp
 from scipy.spatial.distance import cdist
 from synthetic import random_demos
 
-from experiments.data.lasa import paper_constraints
 from mcelmap import (
     BallConstraint,
     BoxConstraint,
@@ -38,6 +37,7 @@ from mcelmap.baselines.gmm import fit_gmm, gmr
 from mcelmap.baselines.lte import LTE
 from mcelmap.baselines.mccb import MCCB, _meta_objective, mccb_operators
 from mcelmap.demonstrations import resample
+from mcelmap.lasa import paper_constraints
 from mcelmap.operators import laplacian_matrix
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from synthetic import random_demos
 
-from experiments.data.lasa import paper_constraints
 from mcelmap import Constraint, IterationRecord, MCElmap, NotFittedError, reference
 from mcelmap.clustering import nearest_nodes
 from mcelmap.demonstrations import resample
+from mcelmap.lasa import paper_constraints
 from mcelmap.tuning import minimize_on_simplex, simplex_grid
 from mcelmap.validation import SingleDemonstrationWarning
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from experiments.data.lasa import PAPER_SHAPES, paper_constraints
 from mcelmap import MCElmap
+from mcelmap.lasa import PAPER_SHAPES, paper_constraints
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.

@@ -12,8 +12,8 @@ import pytest
 
 from experiments import lasa, lasa_report
 from experiments.data import mccb_reference
-from experiments.data.lasa import load_shape, paper_constraints
 from mcelmap.baselines import make_method
+from mcelmap.lasa import load_shape, paper_constraints
 from mcelmap.metrics import dtw, frechet, resample, sse
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles

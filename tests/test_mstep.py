@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from synthetic import random_demos
 
-from experiments.data.lasa import paper_constraints
 from mcelmap import Constraint, reference
 from mcelmap.clustering import cluster_statistics, nearest_nodes
 from mcelmap.constraints import compile_constraints
 from mcelmap.demonstrations import resample, stack_demonstrations
 from mcelmap.energies import energies
+from mcelmap.lasa import paper_constraints
 from mcelmap.problem import ClusteredProblem, EqualitySolver, NodeOperators
 
 

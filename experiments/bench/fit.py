@@ -29,11 +29,11 @@ from tqdm import tqdm
 
 from experiments.bench.report import write_readme
 from experiments.cli import expect_truncated_em
-from experiments.data.lasa import PAPER_SHAPES, load_shape, paper_constraints
 from experiments.files import write_text_atomically
 from experiments.provenance import provenance
 from mcelmap import MCElmap, reference
 from mcelmap.demonstrations import resample
+from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints
 
 WEIGHTINGS = ("validated", "auto", "beta-only", "authors", "uniform", "cartesian")
 DENSE_WEIGHTINGS = {"auto": "auto", "beta-only": "beta-only", "uniform": (1 / 3,) * 3,
