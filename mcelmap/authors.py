@@ -85,14 +85,13 @@ from mcelmap.demonstrations import (
 )
 from mcelmap.errors import ConfigurationError, NotFittedError
 from mcelmap.problem import ClusteredProblem, NodeOperators, make_solver, node_operators
-from mcelmap.tuning import scaling_factors
+from mcelmap.tuning import fixed_weights, scaling_factors
 
 #: The commit of github.com/brenhertel/MC-Elmap that this module follows.
 AUTHORS_COMMIT = "289dbd1"
 #: Named weightings: "auto" is their ``weighting='auto'`` (alpha = 1/3, w = alpha / beta);
 #: "uniform" and "cartesian" are the fixed weights of their LASA script ('half-auto').
 WEIGHTINGS = ("auto", "uniform", "cartesian")
-_FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
 #: alpha as their SLSQP call leaves it (point 1 of the module docstring).
 AUTHORS_ALPHAS = (1 / 3, 1 / 3, 1 / 3)
 
@@ -283,24 +282,7 @@ class AuthorsMCElmap:
                 ok = False
             if isinstance(value, bool) or not ok:
                 raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
-        if isinstance(self.weighting, str):
-            if self.weighting not in WEIGHTINGS:
-                raise ConfigurationError(
-                    f"weighting must be one of {WEIGHTINGS} or (w_X, w_T, w_L), "
-                    f"got {self.weighting!r}"
-                )
-            fixed = _FIXED_WEIGHTS.get(self.weighting)
-            return None if fixed is None else np.array(fixed)
-        try:
-            w = np.asarray(self.weighting, dtype=np.float64)
-        except (TypeError, ValueError):
-            w = np.empty(0)
-        if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
-            raise ConfigurationError(
-                f"weighting as (w_X, w_T, w_L) must be three finite numbers >= 0 with a "
-                f"positive sum, got {self.weighting!r}"
-            )
-        return w
+        return fixed_weights(self.weighting, WEIGHTINGS)
 
     # ------------------------------------------------------------------ public API
     def fit(

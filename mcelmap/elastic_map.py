@@ -43,6 +43,7 @@ from mcelmap.problem import (
     node_operators,
 )
 from mcelmap.tuning import (
+    fixed_weights,
     minimize_on_simplex,
     scaling_factors,
     smoothing_coefficients,
@@ -58,7 +59,6 @@ WEIGHTINGS = ("validated", "auto", "beta-only", "authors", "uniform", "cartesian
 #: Default (alpha_divisions, alpha_tol) of eq. (alphas)'s search and of the validated one.
 _PAPER_ALPHA_SEARCH = (10, 1e-3)
 _VALIDATED_ALPHA_SEARCH = (5, 1e-2)
-_FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
 INITS = ("mean", "first")
 SMOOTHING_UPDATES = ("initial", "every-iteration")
 
@@ -210,22 +210,7 @@ class MCElmap:
     def _check_params(self) -> None:
         if not isinstance(self.n_nodes, int | np.integer) or self.n_nodes < 3:
             raise ConfigurationError(f"n_nodes must be an integer >= 3, got {self.n_nodes!r}")
-        if isinstance(self.weighting, str):
-            if self.weighting not in WEIGHTINGS:
-                raise ConfigurationError(
-                    f"weighting must be one of {WEIGHTINGS} or (w_X, w_T, w_L), "
-                    f"got {self.weighting!r}"
-                )
-        else:
-            try:
-                w = np.asarray(self.weighting, dtype=np.float64)
-            except (TypeError, ValueError):
-                w = np.empty(0)
-            if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
-                raise ConfigurationError(
-                    f"explicit weighting must be three finite weights >= 0 with a positive "
-                    f"sum, got {self.weighting!r}"
-                )
+        fixed_weights(self.weighting, WEIGHTINGS)
         for name in ("stretch", "bend"):
             value = getattr(self, name)
             if isinstance(value, str):
@@ -502,10 +487,7 @@ class MCElmap:
         )
 
     def _fixed_weights(self) -> np.ndarray | None:
-        if isinstance(self.weighting, str):
-            fixed = _FIXED_WEIGHTS.get(self.weighting)
-            return None if fixed is None else np.array(fixed)
-        return np.asarray(self.weighting, dtype=np.float64)
+        return fixed_weights(self.weighting, WEIGHTINGS)
 
     def _tune(
         self,
