@@ -230,12 +230,18 @@ def run_experiment(args: argparse.Namespace) -> int:
     methods = parse_methods(args.methods) if args.methods else ALL_METHODS
     methods = tuple(dict.fromkeys(methods))
     folder = args.out / args.protocol
-    table = ResultsTable(folder / "results.csv", COLUMNS, KEY_COLUMNS)
+    # A shape whose worker crashed is rerun on resume (its rows say "crashed: ...").
+    table = ResultsTable(
+        folder / "results.csv",
+        COLUMNS,
+        KEY_COLUMNS,
+        is_crash=lambda row: row.get("error", "").startswith("crashed:"),
+    )
     version = code_version()
     tasks = []
     for shape in shapes:
         todo = tuple(
-            m for m in methods if args.force or (args.protocol, shape, m, version) not in table
+            m for m in methods if args.force or not table.done((args.protocol, shape, m, version))
         )
         if todo:
             tasks.append((shape, todo, args.protocol))

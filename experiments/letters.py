@@ -126,8 +126,7 @@ def run_letter(options) -> int:
     columns = ("letter", *METRIC_COLUMNS[:3], *result_columns("write"))
     table = ResultsTable(options.out / "results.csv", columns, LETTER_KEY_COLUMNS)
     keys = [table.key({"letter": options.letter, **spec.identity()}) for spec in specs]
-    todo = [i for i, key in enumerate(keys) if options.force or key not in table
-            or table.get(key)["crashed"] == "True"]  # fmt: skip
+    todo = [i for i, key in enumerate(keys) if options.force or not table.done(key)]
     recordings = []
 
     def finished(index: int, outcome: EpisodeOutcome) -> None:

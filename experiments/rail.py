@@ -288,10 +288,7 @@ def run_job(options: JobOptions) -> int:
     columns = result_columns(options.skill)
     table = ResultsTable(options.out / "results.csv", columns, KEY_COLUMNS)
     keys = [table.key(spec.identity()) for spec in specs]
-    todo = [
-        i for i, key in enumerate(keys)
-        if options.force or key not in table or table.get(key)["crashed"] == "True"
-    ]  # fmt: skip
+    todo = [i for i, key in enumerate(keys) if options.force or not table.done(key)]
     if len(todo) < len(specs):
         log.warning("%d of %d episodes are already in %s (same code, %s): skipped (--force "
                     "reruns them)", len(specs) - len(todo), len(specs), table.path,

@@ -43,15 +43,24 @@ class ResultsTable:
         path: the CSV file; it need not exist yet.
         columns: the columns written, in order; must include ``key_columns``.
         key_columns: the columns whose values identify a row.
+        is_crash: whether a row records a crash (its task is run again; default: its
+            ``crashed`` cell is ``"True"``).
     """
 
-    def __init__(self, path: Path, columns: Sequence[str], key_columns: Sequence[str]) -> None:
+    def __init__(
+        self,
+        path: Path,
+        columns: Sequence[str],
+        key_columns: Sequence[str],
+        is_crash: Callable[[dict[str, str]], bool] = lambda row: row.get("crashed") == "True",
+    ) -> None:
         missing = [c for c in key_columns if c not in columns]
         if missing:
             raise ValueError(f"key columns {missing} are not among the columns")
         self.path = Path(path)
         self.columns = tuple(columns)
         self.key_columns = tuple(key_columns)
+        self.is_crash = is_crash
         self._rows: dict[tuple[str, ...], dict[str, str]] = {}
         self._extra_columns: tuple[str, ...] = ()
         self._handle = None
@@ -71,6 +80,11 @@ class ResultsTable:
 
     def get(self, key: tuple[str, ...]) -> dict[str, str] | None:
         return self._rows.get(key)
+
+    def done(self, key: tuple[str, ...]) -> bool:
+        """Whether the row of ``key`` is here and finished (not a crash): a rerun skips it."""
+        row = self._rows.get(key)
+        return row is not None and not self.is_crash(row)
 
     def _read(self) -> None:
         text = self.path.read_text(encoding="utf-8")

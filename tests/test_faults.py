@@ -134,6 +134,17 @@ def test_a_run_with_other_settings_keeps_the_rows_it_did_not_make(tmp_path):
     assert "cartesian [seed=0]" in readme and "cartesian [seed=1]" in readme
 
 
+def test_a_crashed_row_is_not_done_and_runs_again(tmp_path):
+    table = ResultsTable(tmp_path / "r.csv", ("k", "crashed"), ("k",))
+    table.add({"k": "a", "crashed": True})
+    table.add({"k": "b", "crashed": False})
+    assert not table.done(("a",)) and table.done(("b",)) and not table.done(("c",))
+    lasa_style = ResultsTable(tmp_path / "l.csv", ("k", "error"), ("k",),
+                              is_crash=lambda r: r["error"].startswith("crashed:"))  # fmt: skip
+    lasa_style.add({"k": "a", "error": "crashed: worker killed by SIGKILL"})
+    assert not lasa_style.done(("a",))
+
+
 def test_rows_of_other_code_are_dropped_only_when_asked(tmp_path):
     path = tmp_path / "results.csv"
     table = ResultsTable(path, ("k", "code_version"), ("k", "code_version"))
