@@ -10,6 +10,8 @@ import argparse
 import importlib
 import sys
 
+from experiments.cli import dispatch_parser
+
 #: Command -> (module whose ``main(argv)`` runs it, what it does).
 COMMANDS = {
     "rail": ("experiments.rail", "the RAIL benchmark on the simulated UR5e (run, download, "
@@ -22,15 +24,14 @@ COMMANDS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="mcelmap",
-        description="Multi-Coordinate Elastic Maps: the jobs. 'mcelmap COMMAND --help' gives a "
-        "command's options.",
+    return dispatch_parser(
+        "mcelmap",
+        "Multi-Coordinate Elastic Maps: the jobs. 'mcelmap COMMAND --help' gives a command's "
+        "options.",
+        {name: text for name, (_, text) in COMMANDS.items()},
+        dest="command",
+        metavar="COMMAND",
     )
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for name, (_, text) in COMMANDS.items():
-        commands.add_parser(name, help=text, add_help=False)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,6 +51,18 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
         return f"{text} (default: %(default)s)" if text else "default: %(default)s"
 
 
+def dispatch_parser(
+    prog: str, description: str, commands: dict[str, str], dest: str, metavar: str
+) -> argparse.ArgumentParser:
+    """A parser that reads only the command's name (``commands``: name -> help), one of which
+    is required; the rest of the line is the command's own (its ``--help`` included)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    names = parser.add_subparsers(dest=dest, required=True, metavar=metavar)
+    for name, text in commands.items():
+        names.add_parser(name, help=text, add_help=False)
+    return parser
+
+
 def expect_truncated_em() -> None:
     """The jobs fit with the EM stopped at its ``max_iter`` (the paper's 10 iterations) on
     purpose and record whether it settled (``converged``/``n_iter`` in LASA's results, the

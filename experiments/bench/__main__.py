@@ -12,6 +12,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse  # noqa: E402
 
+from experiments.cli import dispatch_parser  # noqa: E402
+
 #: The benchmarks and what each measures.
 BENCHMARKS = {
     "fit": "fit, reproduce and fit + reproduce of every weighting on the LASA shapes, against "
@@ -22,15 +24,14 @@ BENCHMARKS = {
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m experiments.bench",
-        description="Benchmarks, on one core and one BLAS thread (the targets are per core); "
-        "'python -m experiments.bench NAME --help' gives a benchmark's options.",
+    return dispatch_parser(
+        "python -m experiments.bench",
+        "Benchmarks, on one core and one BLAS thread (the targets are per core); 'python -m "
+        "experiments.bench NAME --help' gives a benchmark's options.",
+        BENCHMARKS,
+        dest="benchmark",
+        metavar="{fit,sim}",
     )
-    names = parser.add_subparsers(dest="benchmark", required=True, metavar="{fit,sim}")
-    for name, text in BENCHMARKS.items():
-        names.add_parser(name, help=text, add_help=False)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:
