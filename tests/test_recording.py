@@ -262,28 +262,39 @@ def test_every_temporal_chunk_is_on_sim_time_and_frame(recording):
             assert frames[0] == 0 and frames[-1] == len(episode.times) - 1
 
 
+#: Each geometry archetype and the component whose length counts its instances.
+_SIZE_COMPONENTS = {"Boxes3D": "half_sizes", "Capsules3D": "lengths", "Cylinders3D": "lengths",
+                    "Ellipsoids3D": "half_sizes"}  # fmt: skip
+
+
+def _geom_counts(chunks, entity: str) -> dict[str, int]:
+    """Instances per geometry archetype logged statically under ``entity`` (absent ones left
+    out)."""
+    counts = {}
+    for primitive, size in _SIZE_COMPONENTS.items():
+        try:
+            counts[primitive] = len(static_values(chunks, entity, f"{primitive}:{size}"))
+        except KeyError:  # no such geometry there
+            continue
+    return counts
+
+
 def test_static_bodies_are_logged_once_and_only_moving_ones_per_step(recording):
     _, episodes, chunks = recording
     rows = temporal_rows(chunks)
     episode = episodes[0]
     root = episode.path
     assert f"/{root}/scene/static" not in rows
-    counts = {
-        primitive: len(static_values(chunks, f"{root}/scene/static", f"{primitive}:{size}"))
-        for primitive, size in (("Boxes3D", "half_sizes"), ("Capsules3D", "lengths"),
-                                ("Cylinders3D", "lengths"))
-    }  # fmt: skip
     # floor (world), top and leg (table); upright (table); base (ur5e/base)
-    assert counts == {"Boxes3D": 3, "Capsules3D": 1, "Cylinders3D": 1}
+    assert _geom_counts(chunks, f"{root}/scene/static") == {
+        "Boxes3D": 3, "Capsules3D": 1, "Cylinders3D": 1,
+    }  # fmt: skip
     # one chunk of static geometry per episode for the static bodies
     assert sum(c.entity_path == f"/{root}/scene/static" for c in chunks) == 1
-    counts = {
-        primitive: len(static_values(chunks, f"{root}/scene/moving", f"{primitive}:{size}"))
-        for primitive, size in (("Capsules3D", "lengths"), ("Cylinders3D", "lengths"),
-                                ("Ellipsoids3D", "half_sizes"))
-    }  # fmt: skip
     # upper, the unnamed one, forearm; joint; cap and dome
-    assert counts == {"Capsules3D": 3, "Cylinders3D": 1, "Ellipsoids3D": 2}
+    assert _geom_counts(chunks, f"{root}/scene/moving") == {
+        "Capsules3D": 3, "Cylinders3D": 1, "Ellipsoids3D": 2,
+    }  # fmt: skip
     assert 2 <= rows[f"/{root}/scene/moving"] <= len(episode.times)
 
 
