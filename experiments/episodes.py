@@ -18,6 +18,7 @@ import os
 import re
 import tempfile
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,7 +26,9 @@ import numpy as np
 
 import envs
 from envs.trajectory import resample_quaternions
+from experiments.executor import run_tasks
 from experiments.recording import EpisodeRecording, SceneGeom, VideoFile
+from experiments.results import ResultsTable
 
 log = logging.getLogger(__name__)
 
@@ -298,6 +301,35 @@ def crash_row(spec: EpisodeSpec, reason: str) -> dict:
     return {**spec.identity(), "success": False, "valid": False, "crashed": True,
             "reason": f"crashed: {reason}", "completed": False,
             "fit_seconds": spec.fit_seconds}  # fmt: skip
+
+
+def run_episodes(
+    specs: Sequence[EpisodeSpec],
+    keys: Sequence[tuple[str, ...]],
+    table: ResultsTable,
+    out: Path,
+    jobs: int,
+    desc: str,
+    on_outcome: Callable[[EpisodeOutcome], None] = lambda outcome: None,
+    row_of: Callable[[EpisodeOutcome], dict] = lambda outcome: outcome.row,
+    crash_of: Callable[[EpisodeSpec, str], dict] = lambda spec, reason: crash_row(spec, reason),
+) -> None:
+    """Run ``specs`` (their results keys ``keys``) on ``jobs`` workers into ``table``: each
+    finished episode's ``row_of`` row is appended at once and its plot data kept under ``out``,
+    then ``on_outcome`` sees it; a crashed one's row is ``crash_of``. Raises
+    :class:`experiments.executor.Interrupted` on Ctrl-C or SIGTERM, every finished row kept."""
+
+    def finished(index: int, outcome: EpisodeOutcome) -> None:
+        table.add(row_of(outcome))
+        save_plot_data(outcome, plot_data_path(out, keys[index]))
+        on_outcome(outcome)
+
+    def crashed(index: int, reason: str) -> None:
+        log.warning("%s: %s", specs[index].entity_path, reason)
+        table.add(crash_of(specs[index], reason))
+
+    with table:
+        run_tasks(run_spec, list(specs), jobs, finished, crashed, desc=desc)
 
 
 def _subsample(times: np.ndarray) -> np.ndarray:

@@ -40,10 +40,9 @@ from experiments.episodes import (  # noqa: E402
     load_outcome,
     plot_data_path,
     result_columns,
-    run_spec,
-    save_plot_data,
+    run_episodes,
 )
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks  # noqa: E402
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
 from experiments.outputs import free_path  # noqa: E402
 from experiments.provenance import command_line, write_run_info  # noqa: E402
@@ -129,20 +128,20 @@ def run_letter(options) -> int:
     todo = [i for i, key in enumerate(keys) if options.force or not table.done(key)]
     recordings = []
 
-    def finished(index: int, outcome: EpisodeOutcome) -> None:
+    def scored(outcome: EpisodeOutcome) -> dict:
         ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))
-        table.add({**outcome.row, "letter": options.letter, **ink_scores(ink, demos)})
-        save_plot_data(outcome, plot_data_path(options.out, keys[todo[index]]))
+        return {**outcome.row, "letter": options.letter, **ink_scores(ink, demos)}
+
+    def kept(outcome: EpisodeOutcome) -> None:
         if outcome.recording is not None:
             recordings.append(outcome.recording)
 
-    def crashed(index: int, reason: str) -> None:
-        table.add({**crash_row(specs[todo[index]], reason), "letter": options.letter})
-
     try:
-        with table:
-            run_tasks(run_spec, [specs[i] for i in todo], options.jobs, finished, crashed,
-                      desc=f"{options.letter} on the board")  # fmt: skip
+        run_episodes([specs[i] for i in todo], [keys[i] for i in todo], table, options.out,
+                     options.jobs, f"{options.letter} on the board", on_outcome=kept,
+                     row_of=scored,
+                     crash_of=lambda spec, reason: {**crash_row(spec, reason),
+                                                    "letter": options.letter})  # fmt: skip
     except Interrupted as stop:
         table.save()
         print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "

@@ -77,14 +77,12 @@ from experiments.episodes import (
     KEY_COLUMNS,
     EpisodeOutcome,
     EpisodeSpec,
-    crash_row,
     load_outcome,
     plot_data_path,
     result_columns,
-    run_spec,
-    save_plot_data,
+    run_episodes,
 )
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted
 from experiments.outputs import (
     OutputError,
     check_output_dir,
@@ -303,25 +301,15 @@ def run_job(options: JobOptions) -> int:
         recorder = RunRecorder(record, application_id=f"mcelmap-rail-{options.skill}")
     fresh: list[EpisodeOutcome] = []
 
-    def finished(index: int, outcome: EpisodeOutcome) -> None:
-        spec = specs[todo[index]]
-        table.add(outcome.row)
-        save_plot_data(outcome, plot_data_path(options.out, keys[todo[index]]))
+    def finished(outcome: EpisodeOutcome) -> None:
         if recorder is not None and outcome.recording is not None:
             recorder.log_episode(outcome.recording)
         fresh.append(outcome)
-        log.debug("finished %s", spec.entity_path)
-
-    def crashed(index: int, reason: str) -> None:
-        spec = specs[todo[index]]
-        log.warning("%s: %s", spec.entity_path, reason)
-        table.add(crash_row(spec, reason))
 
     started = time.perf_counter()
     try:
-        with table:
-            run_tasks(run_spec, [specs[i] for i in todo], options.jobs, finished, crashed,
-                      desc=f"{options.skill} episodes")  # fmt: skip
+        run_episodes([specs[i] for i in todo], [keys[i] for i in todo], table, options.out,
+                     options.jobs, f"{options.skill} episodes", on_outcome=finished)  # fmt: skip
     except Interrupted as stop:
         table.save(result_order)
         print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "
