@@ -86,10 +86,12 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from envs.config import EpisodeConfig  # noqa: E402
+from envs.environment import make  # noqa: E402
 from envs.episode import (  # noqa: E402
     TOOL_DOWN_XYZW,
-    EpisodeConfig,
     EpisodeResult,
+    PathFollower,
     StepTiming,
     TimeSeries,
     run_episode,
@@ -98,15 +100,12 @@ from envs.episode import (  # noqa: E402
 from envs.events import Event  # noqa: E402
 from envs.geometry import GeomDescription, scene_geometry  # noqa: E402
 from envs.render import SCENE_CAMERA, FrameRenderer, camera_eye  # noqa: E402
-from envs.tasks import (  # noqa: E402
-    ButtonScore,
-    PressSummary,
-    PushSummary,
-    ReachSummary,
-    WriteSummary,
-    compile_task,
-    make_task,
-)
+from envs.skill import Skill, get_skill, register, skill_names  # noqa: E402
+from envs.skills.press import ButtonScore, PressSummary  # noqa: E402
+from envs.skills.push import PushSummary  # noqa: E402
+from envs.skills.reach import ReachSummary  # noqa: E402
+from envs.skills.write import WriteSummary  # noqa: E402
+from envs.tasks import compile_task, make_task  # noqa: E402
 from envs.tracker import StartResult, TrackerConfig  # noqa: E402
 from envs.trajectory import Trajectory, resample_quaternions, time_parametrize  # noqa: E402
 
@@ -119,9 +118,11 @@ __all__ = [
     "Event",
     "FrameRenderer",
     "GeomDescription",
+    "PathFollower",
     "PressSummary",
     "PushSummary",
     "ReachSummary",
+    "Skill",
     "StartResult",
     "StepTiming",
     "TimeSeries",
@@ -130,10 +131,14 @@ __all__ = [
     "WriteSummary",
     "camera_eye",
     "compile_task",
+    "get_skill",
+    "make",
     "make_task",
+    "register",
     "resample_quaternions",
     "run_episode",
     "run_task",
     "scene_geometry",
+    "skill_names",
     "time_parametrize",
 ]

@@ -1,28 +1,29 @@
 """Run one episode: a path, a skill and an object pose in, an :class:`EpisodeResult` out.
 
-Loop, one iteration per control step of ``dt`` = 2 ms (physics at the same 2 ms):
+The path is followed by an agent, :class:`PathFollower`, acting in the skill's task
+(:class:`envs.tasks.RailTask`) through the task's own hooks, the same ones a
+``composer.Environment`` (:func:`envs.make`) calls; this module steps them on its own time
+grid so that the last control period can be shorter and nothing is computed that the
+result does not use.  Steps of :func:`run_task`:
 
-1. the trajectory (:mod:`envs.trajectory`) gives the target tip pose of the step's end;
-2. every ``ik_period`` control steps (default 4: IK at 125 Hz) the tracker
-   (:mod:`envs.tracker`) solves one mink QP for the target at the end of the period,
-   with joint velocity v_ref; in between, the reference q_ref follows v_ref (linear in
-   joint space, exact at the solves).  Measured on RAIL demonstrations: IK every step
-   runs a press episode at about 10x real time on one core, every 4th step at about 20x
-   (``python -m experiments.bench sim``); the kinematic RMS tracking error grows from
-   0.2 um to 4 um, the dynamic one (0.2..0.6 mm, servo lag) does not change;
-3. ``mode="dynamic"`` (the default): the position servos get
-   ``ctrl = q_ref + (kv / kp) v_ref``, i.e. a PD on position and velocity error
-   (velocity feed-forward), then one ``mj_step``.  ``mode="kinematic"``:
-   ``qpos = q_ref``, ``qvel = v_ref``, ``mj_forward``: the arm is placed exactly and
-   contacts are detected, but nothing moves the props (no button travels, no block
-   slides, the pen keeps its start compression): for fast tracking tests;
-4. monitors: contacts (:mod:`envs.events`), the task's scores (:mod:`envs.tasks`), the
-   tool-tip tracking error (actual tip vs target, m), IK failures, joint-limit hits and
-   the stability of the simulation.
-
-Before tracking, the start IK converges to the path's first pose from the home posture
-and the simulated arm is placed there; in dynamic mode it then holds for ``settle`` s
-(not scored) so the servos and the pen spring settle.
+1. :func:`_start`: the start IK converges to the path's first pose from the home posture
+   (:meth:`envs.control.PoseController.solve_start`); the task's ``initialize_episode``
+   places the arm there and, in dynamic mode, holds it for ``settle`` s (not scored) so the
+   servos and the pen spring settle.
+2. :func:`_track`, one iteration per physics step of ``dt`` = 2 ms: every ``ik_period``
+   steps (default 4: IK at 125 Hz) the follower's action, the path's pose at the end of the
+   period, goes to the task's controller (one mink QP, :mod:`envs.control`); every step the
+   task sets the servo targets (``before_substep``), the physics steps (``mode="dynamic"``:
+   ``mj_step`` on position servos with velocity feed-forward; ``mode="kinematic"``: the arm
+   placed on the reference, ``mj_forward``, nothing else moves: for tracking checks only)
+   and the task scores it (``after_substep``: instability, contacts, the skill's monitor).
+   Measured on RAIL demonstrations: IK every step runs a press episode at about 10x real
+   time on one core, every 4th step at about 20x (``python -m experiments.bench sim``); the
+   kinematic RMS tracking error grows from 0.2 um to 4 um, the dynamic one (0.2..0.6 mm,
+   servo lag) does not change.
+3. :class:`_Record`: the tool-tip tracking error (actual tip vs the path's target, m) and,
+   with ``EpisodeConfig.record``, the :class:`TimeSeries`.
+4. :func:`_result`: the :class:`EpisodeResult`, its validity and success.
 
 An episode that fails ends with ``reason`` set, never with an exception:
 ``path: ...`` (the path is not a finite (M, 3) array of at least 2 nodes), ``start: ...``
@@ -39,18 +40,19 @@ from __future__ import annotations
 import logging
 import time as _time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
-import mink
 import mujoco
 import numpy as np
+from dm_control import mjcf
 
-from envs.events import ContactMonitor, Event, EventLog
+from envs.config import EpisodeConfig
+from envs.events import Event
 from envs.geometry import GeomDescription, scene_geometry
 from envs.props import check_pose
-from envs.robot import JOINT_NAMES
-from envs.tasks import SKILL_TOOLS, RailTask, canonical_skill, compile_task, make_task
-from envs.tracker import StartResult, Tracker, TrackerConfig
+from envs.skill import canonical_skill
+from envs.tasks import RailTask, make_task
+from envs.tracker import StartResult
 from envs.trajectory import Trajectory, node_times, time_parametrize
 
 logger = logging.getLogger(__name__)
@@ -58,61 +60,12 @@ logger = logging.getLogger(__name__)
 #: Tool-down orientation of the tip frame (xyzw): flange z along world -z, x along world x.
 TOOL_DOWN_XYZW = np.array([1.0, 0.0, 0.0, 0.0])
 MODES = ("dynamic", "kinematic")
-_INSTABILITY_WARNINGS = np.array(
-    [
-        int(mujoco.mjtWarning.mjWARN_BADQACC),
-        int(mujoco.mjtWarning.mjWARN_BADQPOS),
-        int(mujoco.mjtWarning.mjWARN_BADQVEL),
-    ]
-)
-
-_UNSTABLE = "MuJoCo flagged non-finite or huge positions, velocities or accelerations"
 
 #: Called after every control step with (time s, model, data).
 StepCallback = Callable[[float, mujoco.MjModel, mujoco.MjData], None]
 
-
-@dataclass(frozen=True)
-class EpisodeConfig:
-    """Episode parameters.
-
-    Attributes:
-        dt: control and physics period, s.
-        ramp_in, ramp_out, hold: trajectory ramps and end hold, s (see
-            :func:`envs.trajectory.time_parametrize`).
-        settle: dynamic-mode hold at the start pose before tracking, s.
-        ik_period: control steps per IK solve.  The IK solves for the target at the end
-            of each period; in between, the servo targets follow the solution's joint
-            velocity (linear interpolation in joint space, exact at the solves).
-        ik_tolerance: reference tip error above which an IK solve counts as a failure, m.
-        follow_tolerance: reference tip error that ends the episode ("ik: cannot
-            follow"), m.
-        joint_limit_margin: distance to a joint range limit counted as a hit, rad.
-        max_tracking_error: the largest tool-tip tracking error of a valid episode, m (see
-            :func:`validity`).
-        record: keep the per-step :class:`TimeSeries` and the scene geometry in the
-            result (off for benchmarks).
-        tracker: tracker parameters (its ``dt`` is overridden by ``dt``).
-    """
-
-    dt: float = 0.002
-    ramp_in: float = 0.5
-    ramp_out: float = 0.3
-    hold: float = 0.5
-    settle: float = 0.2
-    ik_period: int = 4
-    ik_tolerance: float = 0.001
-    follow_tolerance: float = 0.02
-    joint_limit_margin: float = np.radians(1.0)
-    max_tracking_error: float = 0.03
-    record: bool = True
-    tracker: TrackerConfig = field(default_factory=TrackerConfig)
-
-    def __post_init__(self) -> None:
-        if not (isinstance(self.ik_period, int) and self.ik_period >= 1):
-            raise ValueError(f"ik_period must be an integer >= 1, got {self.ik_period!r}")
-        if not self.dt > 0:
-            raise ValueError(f"dt must be > 0, got {self.dt}")
+__all__ = ["EpisodeConfig", "EpisodeResult", "PathFollower", "StepTiming", "TimeSeries",
+           "run_episode", "run_task", "validity"]  # fmt: skip
 
 
 @dataclass
@@ -259,6 +212,49 @@ def _check_demo_times(demo_times) -> None:
     node_times(2, demo_times)
 
 
+class PathFollower:
+    """The agent that follows a time-parametrised tool-tip path with pose actions.
+
+    Its action for the control period starting at step ``k`` (1-based) is the path's pose
+    (7,) (position m, quaternion xyzw) at the period's last step.  :meth:`start` solves the
+    start IK and makes it the task's start configuration.  Called with a ``dm_env.TimeStep``
+    it is a policy for an :func:`envs.make` environment with pose control, whose control
+    period is ``ik_period`` steps.
+
+    Args:
+        trajectory: the path, sampled every ``dt`` (:func:`envs.trajectory.time_parametrize`).
+        ik_period: physics steps per action (``EpisodeConfig.ik_period``).
+    """
+
+    def __init__(self, trajectory: Trajectory, ik_period: int) -> None:
+        self.trajectory = trajectory
+        self.ik_period = ik_period
+        self.n = n = len(trajectory.t)
+        quats = trajectory.quat
+        self.quats = quats if quats is not None else np.broadcast_to(TOOL_DOWN_XYZW, (n, 4))
+        self._next_step = 1
+
+    def start(self, task: RailTask) -> StartResult:
+        """Solve the start IK to the path's first pose; on success the task starts there."""
+        start = task.controller.solve_start(self.trajectory.pos[0], self.quats[0])
+        if start.converged:
+            task.start_q = start.q
+        return start
+
+    def period(self, k: int) -> tuple[int, np.ndarray]:
+        """``(k_end, action)`` of the period starting at step ``k``: its last step and the
+        path's pose there."""
+        k_end = min(k - 1 + self.ik_period, self.n - 1)
+        return k_end, np.concatenate([self.trajectory.pos[k_end], self.quats[k_end]])
+
+    def __call__(self, timestep) -> np.ndarray:
+        if timestep.first():
+            self._next_step = 1
+        _, action = self.period(self._next_step)
+        self._next_step += self.ik_period
+        return action
+
+
 def run_episode(
     skill: str,
     path: np.ndarray,
@@ -273,7 +269,8 @@ def run_episode(
     """Track a tool-tip path in the scene of ``skill`` and score it.
 
     Args:
-        skill: "press", "push", "reach", "write" (or the RAIL names).
+        skill: a registered skill ("press", "push", "reach", "write", the RAIL names, or
+            ``package.module:NAME``; see :func:`envs.skill.get_skill`).
         path: tool-tip path (M, 3), m, robot base frame (= world frame).
         obj_pose: the object pose (7,): position m + quaternion xyzw (RAIL ``obj``;
             its (N, 7) form is accepted).
@@ -315,8 +312,8 @@ def run_episode(
         )
     except ValueError as exc:
         return EpisodeResult(skill=skill, mode=mode, reason=f"path: {exc}")
-    task = make_task(skill, obj_pose, timestep=cfg.dt)
-    return run_task(task, trajectory, mode=mode, config=cfg, recorder=recorder)
+    task = make_task(skill, obj_pose, config=cfg)
+    return run_task(task, trajectory, mode=mode, recorder=recorder)
 
 
 def run_task(
@@ -324,21 +321,22 @@ def run_task(
     trajectory: Trajectory,
     *,
     mode: str = "dynamic",
-    config: EpisodeConfig | None = None,
     recorder: StepCallback | None = None,
 ) -> EpisodeResult:
-    """Track a :class:`envs.trajectory.Trajectory` in a task's scene (any composition).
+    """Follow a :class:`envs.trajectory.Trajectory` in a task's scene (any composition; its
+    ``config`` gives the clocks and tolerances).
 
     :func:`run_episode` is this with the skill's default scene and the path's trajectory.
     """
-    cfg = config or EpisodeConfig()
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    if abs(trajectory.dt - cfg.dt) > 1e-12:
-        raise ValueError(f"trajectory dt {trajectory.dt} s differs from the episode dt {cfg.dt} s")
+    if abs(trajectory.dt - task.config.dt) > 1e-12:
+        raise ValueError(
+            f"trajectory dt {trajectory.dt} s differs from the episode dt {task.config.dt} s"
+        )
     result = EpisodeResult(skill=task.skill, mode=mode)
     try:
-        _run(task, trajectory, mode, cfg, recorder, result)
+        _run(task, trajectory, mode, recorder, result)
     except Exception as exc:  # noqa: BLE001  (a sweep must never stop on one episode)
         logger.exception("episode failed")
         result.reason = f"error: {type(exc).__name__}: {exc}"
@@ -350,189 +348,161 @@ def _run(
     task: RailTask,
     traj: Trajectory,
     mode: str,
-    cfg: EpisodeConfig,
     recorder: StepCallback | None,
     result: EpisodeResult,
 ) -> None:
-    model, data = compile_task(task)
-    if abs(model.opt.timestep - cfg.dt) > 1e-12:
-        raise ValueError(f"scene timestep {model.opt.timestep} s differs from dt {cfg.dt} s")
-    tracker = Tracker(SKILL_TOOLS[task.skill], replace(cfg.tracker, dt=cfg.dt))
-    n = len(traj.t)
-    quats = traj.quat if traj.quat is not None else np.broadcast_to(TOOL_DOWN_XYZW, (n, 4))
-    start = tracker.solve_start(traj.pos[0], quats[0])
-    result.start = start
+    physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+    if abs(physics.model.opt.timestep - task.config.dt) > 1e-12:
+        raise ValueError(
+            f"scene timestep {physics.model.opt.timestep} s differs from dt {task.config.dt} s"
+        )
+    follower = PathFollower(traj, task.config.ik_period)
+    if not _start(task, physics, follower, mode, result):
+        return
+    record = _Record(task, physics, traj)
+    timing = _track(task, physics, follower, mode, record, recorder)
+    _result(task, physics, traj, record, timing, result)
+
+
+def _start(
+    task: RailTask, physics, follower: PathFollower, mode: str, result: EpisodeResult
+) -> bool:
+    """The start IK and the task's initial state; False (``result.reason`` set) if the
+    episode cannot start."""
+    result.start = start = follower.start(task)
     if not start.converged:
         result.reason = f"start: {start.reason}"
-        return
+        return False
+    task.mode = mode
+    task.series_steps = follower.n - 1
+    task.initialize_episode(physics, np.random.RandomState(0))
+    if task.state.failure:
+        result.reason = task.state.failure
+        result.physics_warnings = int(physics.data.ptr.warning.number.sum())
+        return False
+    return True
 
-    arm = _ArmBinding.of(task, model)
-    arm_q, arm_v, arm_u, feed_forward = arm.qpos, arm.qvel, arm.ctrl, arm.feed_forward
-    lower = arm.range[:, 0] + cfg.joint_limit_margin
-    upper = arm.range[:, 1] - cfg.joint_limit_margin
-    tip_site = model.site(task.tool.tip_site.full_identifier).id
+
+def _track(
+    task: RailTask,
+    physics,
+    follower: PathFollower,
+    mode: str,
+    record: _Record,
+    recorder: StepCallback | None,
+) -> StepTiming:
+    """Step the episode to the path's end or the first failure; the mean time per step."""
+    model, data = physics.model.ptr, physics.data.ptr
+    ik_period, arm, state = task.config.ik_period, task.arm, task.state
     dynamic = mode == "dynamic"
-    # Views into MjData, valid for the data's lifetime.
-    qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-    tip, xpos, xquat, warning = data.site_xpos[tip_site], data.xpos, data.xquat, data.warning
-    ref_tip = tracker.tip_position()
-
-    instability_before = warning.number[_INSTABILITY_WARNINGS].copy()
-    qpos[arm_q] = start.q
-    qvel[arm_v] = 0.0
-    ctrl[arm_u] = start.q
-    mujoco.mj_forward(model, data)
-    task.prepare_start(model, data)
-    if dynamic:
-        for _ in range(int(round(cfg.settle / cfg.dt))):
-            mujoco.mj_step(model, data)
-    if (warning.number[_INSTABILITY_WARNINGS] > instability_before).any():
-        result.reason = f"unstable: {_UNSTABLE} while settling at the start pose"
-        result.physics_warnings = int(warning.number.sum())
-        return
-    warnings_seen = int(warning.number.sum())
-
-    log = EventLog()
-    steps_total = n - 1
-    contacts = ContactMonitor(model, data, task.geom_roles(model), log)
-    monitor = task.make_monitor(model, data, log, steps_total)
-    series = _allocate_series(model, steps_total, monitor.series) if cfg.record else None
-
-    err2_sum = err2_max = 0.0
-    ik_failures = limit_hits = 0
-    near_limit = np.zeros(6, dtype=bool)
-    t_ik = t_physics = t_monitors = 0.0
     perf = _time.perf_counter
-    reason = ""
-    steps = 0
+    t_ik = t_physics = t_monitors = 0.0
     wall_start = perf()
-    q_from = tracker.q.copy()
-    v_ref = np.zeros(6)
-    for k in range(1, n):
-        now = float(traj.t[k])
-        target = traj.pos[k]
+    for k in range(1, follower.n):
         tic = perf()
-        substep = (k - 1) % cfg.ik_period + 1
-        if substep == 1:  # solve the IK to the end of the next IK period
-            k_end = min(k - 1 + cfg.ik_period, n - 1)
-            q_from[:] = tracker.q
-            try:
-                v_ref = tracker.step(traj.pos[k_end], quats[k_end], dt=(k_end - k + 1) * cfg.dt)
-            except mink.NoSolutionFound as exc:
-                ik_failures += 1
-                reason = f"ik: no QP solution ({exc})"
+        if (k - 1) % ik_period == 0:  # the IK to the end of the next period
+            k_end, action = follower.period(k)
+            task.begin_period(action, k_end - k + 1)
+            if not task.controller.solved:
                 break
-            near = (tracker.q < lower) | (tracker.q > upper)
-            if near.any() or near_limit.any():
-                for j in np.flatnonzero(near & ~near_limit):
-                    limit_hits += 1
-                    log.add(now, "joint_limit", (JOINT_NAMES[j],), float(tracker.q[j]))
-                near_limit = near
-            ref_error = ref_tip - traj.pos[k_end]
-            ref_err2 = float(ref_error @ ref_error)
-            if ref_err2 > cfg.ik_tolerance**2:
-                ik_failures += 1
-                if ref_err2 > cfg.follow_tolerance**2:
-                    reason = (
-                        f"ik: cannot follow (reference tip {np.sqrt(ref_err2) * 1e3:.1f} mm "
-                        f"from the target at t = {float(traj.t[k_end]):.3f} s)"
-                    )
-                    log.add(now, "ik_cannot_follow", (), np.sqrt(ref_err2))
-        q_ref = q_from + v_ref * (substep * cfg.dt)
-        toc = perf()
-        t_ik += toc - tic
         if dynamic:
-            ctrl[arm_u] = q_ref + feed_forward * v_ref
+            task.before_substep(physics, None, None)
+            toc = perf()
             mujoco.mj_step(model, data)
         else:
-            qpos[arm_q] = q_ref
-            qvel[arm_v] = v_ref
+            q_ref, v_ref = task.next_reference()
+            toc = perf()
+            data.qpos[arm.qpos] = q_ref
+            data.qvel[arm.qvel] = v_ref
             mujoco.mj_forward(model, data)
-        tic = perf()
+        tic, t_ik = perf(), t_ik + toc - tic
         t_physics += tic - toc
-        warnings_now = int(warning.number.sum())
-        if warnings_now != warnings_seen:
-            warnings_seen = warnings_now
-            if (warning.number[_INSTABILITY_WARNINGS] > instability_before).any():
-                reason = f"unstable: {_UNSTABLE} at t = {now:.3f} s"
-                log.add(now, "unstable")
-                break
-        i = steps
-        steps += 1
-        error = tip - target
-        err2 = float(error @ error)
-        err2_sum += err2
-        if err2 > err2_max:
-            err2_max = err2
-        contacts.step(now)
-        monitor.step(i, now, contacts)
-        if series is not None:
-            series.time[i] = now
-            series.q[i] = qpos[arm_q]
-            series.q_ref[i] = q_ref
-            series.target[i] = target
-            series.tip[i] = tip
-            series.contact_force[i] = contacts.task_force
-            series.body_pos[i] = xpos
-            series.body_quat[i] = xquat[:, [1, 2, 3, 0]]
-        if recorder is not None:
-            recorder(now, model, data)
-        t_monitors += perf() - tic
-        if reason:
+        task.after_substep(physics, None)
+        if state.failure:  # unstable: the step is not scored
             break
-    result.wall_time = perf() - wall_start
-    contacts.close()
+        record.step(k)
+        if recorder is not None:
+            recorder(float(follower.trajectory.t[k]), model, data)
+        t_monitors += perf() - tic
+        if task.failure:
+            break
+    record.wall_time = perf() - wall_start
+    per_step = max(state.steps, 1)
+    return StepTiming(t_ik / per_step, t_physics / per_step, t_monitors / per_step)
+
+
+class _Record:
+    """The runner's own record of an episode: the tool tip against the path's target at
+    every scored step (squared error sum and maximum, m^2) and, with
+    ``EpisodeConfig.record``, the :class:`TimeSeries`."""
+
+    def __init__(self, task: RailTask, physics, traj: Trajectory) -> None:
+        model, data = physics.model.ptr, physics.data.ptr
+        self.task, self.traj = task, traj
+        self.data = data
+        self.tip = data.site_xpos[model.site(task.tool.tip_site.full_identifier).id]
+        self.err2_sum = self.err2_max = 0.0
+        self.wall_time = 0.0
+        self.series = None
+        if task.config.record:
+            self.series = _allocate_series(model, task.series_steps, task.state.monitor.series)
+
+    def step(self, k: int) -> None:
+        """Record step ``k`` of the trajectory, just scored by the task."""
+        target = self.traj.pos[k]
+        error = self.tip - target
+        err2 = float(error @ error)
+        self.err2_sum += err2
+        if err2 > self.err2_max:
+            self.err2_max = err2
+        series = self.series
+        if series is None:
+            return
+        i, arm, data = self.task.state.steps - 1, self.task.arm, self.data
+        series.time[i] = float(self.traj.t[k])
+        series.q[i] = data.qpos[arm.qpos]
+        series.q_ref[i] = self.task.q_ref
+        series.target[i] = target
+        series.tip[i] = self.tip
+        series.contact_force[i] = self.task.state.contacts.task_force
+        series.body_pos[i] = data.xpos
+        series.body_quat[i] = data.xquat[:, [1, 2, 3, 0]]
+
+
+def _result(
+    task: RailTask,
+    physics,
+    traj: Trajectory,
+    record: _Record,
+    timing: StepTiming,
+    result: EpisodeResult,
+) -> None:
+    """Fill ``result`` from the finished episode."""
+    state, controller, cfg = task.state, task.controller, task.config
+    steps = state.steps
+    result.task = task.finish(motion_end=traj.motion_end)
+    result.wall_time = record.wall_time
     result.steps = steps
     result.sim_time = steps * cfg.dt
-    result.completed = not reason
-    result.reason = reason
-    result.tracking_rms = float(np.sqrt(err2_sum / steps)) if steps else np.nan
-    result.tracking_max = float(np.sqrt(err2_max)) if steps else np.nan
-    result.ik_failures = ik_failures
-    result.ik_fallbacks = tracker.fallbacks
-    result.joint_limit_hits = limit_hits
-    result.unwanted_contacts = contacts.unwanted_count
-    result.physics_warnings = int(warning.number.sum())
-    result.task = monitor.summary(motion_end=traj.motion_end)
-    result.events = sorted(log.events, key=lambda e: e.time)
+    result.reason = task.failure
+    result.completed = not result.reason
+    result.tracking_rms = float(np.sqrt(record.err2_sum / steps)) if steps else np.nan
+    result.tracking_max = float(np.sqrt(record.err2_max)) if steps else np.nan
+    result.ik_failures = controller.ik_failures
+    result.ik_fallbacks = controller.ik_fallbacks
+    result.joint_limit_hits = controller.joint_limit_hits
+    result.unwanted_contacts = state.contacts.unwanted_count
+    result.physics_warnings = int(physics.data.ptr.warning.number.sum())
+    result.events = sorted(state.log.events, key=lambda e: e.time)
     result.invalid_reason = validity(result, cfg)
     result.valid = not result.invalid_reason
     result.success = bool(
-        result.completed
-        and result.valid
-        and result.task.success
-        and not contacts.unwanted_count
+        result.completed and result.valid and result.task.success and not result.unwanted_contacts
     )
-    per_step = max(steps, 1)
-    result.timing = StepTiming(t_ik / per_step, t_physics / per_step, t_monitors / per_step)
-    if series is not None:
-        result.series = series.truncated(steps)
-        result.geometry = scene_geometry(model)
-
-
-@dataclass(frozen=True)
-class _ArmBinding:
-    """Where the arm lives in a compiled scene: slices of qpos, qvel and ctrl, the servos'
-    velocity feed-forward gains kv / kp (6,) s, and the joint ranges (6, 2) rad."""
-
-    qpos: slice
-    qvel: slice
-    ctrl: slice
-    feed_forward: np.ndarray
-    range: np.ndarray
-
-    @classmethod
-    def of(cls, task: RailTask, model: mujoco.MjModel) -> _ArmBinding:
-        joints = [model.joint(j.full_identifier).id for j in task.robot.joints]
-        actuators = [model.actuator(a.full_identifier).id for a in task.robot.actuators]
-        slices = []
-        for indices in (model.jnt_qposadr[joints], model.jnt_dofadr[joints], actuators):
-            if not np.all(np.diff(indices) == 1):
-                raise RuntimeError("the arm's joints and actuators must be contiguous")
-            slices.append(slice(int(indices[0]), int(indices[0]) + 6))
-        servos = slices[2]
-        feed_forward = -model.actuator_biasprm[servos, 2] / model.actuator_gainprm[servos, 0]
-        return cls(*slices, feed_forward=feed_forward, range=model.jnt_range[joints].copy())
+    result.timing = timing
+    if record.series is not None:
+        result.series = record.series.truncated(steps)
+        result.geometry = scene_geometry(physics.model.ptr)
 
 
 def _allocate_series(

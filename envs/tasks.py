@@ -1,26 +1,39 @@
-"""The four RAIL scenes as composer tasks: what is composed and what is scored.
+"""The RAIL scene as a composer task: what every skill's scene composes, steps and scores.
 
-A task composes entities (the :class:`envs.props.Table` arena, :class:`envs.robot.UR5e`,
-an :class:`envs.tools.Tool` on its flange and the skill's props built from the RAIL
-object pose) and scores an episode: :meth:`RailTask.make_monitor` returns a
-:class:`TaskMonitor` stepped once per control step, which records the task's time
-series and produces the task's summary dataclass.  A new scene is a new subclass that
-composes other entities.
+:class:`RailTask` composes the :class:`envs.props.Table` arena, the :class:`envs.robot.UR5e`
+and an :class:`envs.tools.Tool` on its flange; a skill's subclass (:mod:`envs.skills`)
+composes its props from the RAIL object pose and makes its :class:`TaskMonitor`.  The task
+implements composer's hooks, so the same object is stepped by the episode runner
+(:mod:`envs.episode`) and by a ``composer.Environment`` (:func:`envs.make`):
 
-Skills and their tools: press -> presser (button panel), push -> presser (block; the rod
-is the pusher), reach -> presser (target region), write -> pen (whiteboard).  The RAIL
-skill names (PRESSING, PUSHING, REACHING, WRITING) are accepted too.
+* ``initialize_episode``: the arm at :attr:`RailTask.start_q` (home by default, plus
+  ``joint_noise`` drawn from the environment's random state), at rest, servos on it; the
+  skill's :meth:`RailTask.prepare_start`; in dynamic mode a hold of ``settle`` s; then the
+  controller, the contact monitor and the skill's monitor start.
+* ``before_step``: the action to the controller (:mod:`envs.control`);
+  ``before_substep``: the servo targets of the substep.
+* ``after_substep``: the instability check, the contacts, the skill's monitor.
+* ``get_reward``: the skill's score (:meth:`TaskMonitor.reward`, in [0, 1]);
+  ``should_terminate_episode``: the episode cannot go on (:attr:`RailTask.failure`).
+
+Observables (all enabled): ``joint_positions`` (6,) rad, ``joint_velocities`` (6,) rad/s,
+``tool_tip_position`` (3,) m, ``tool_tip_quaternion`` (4,) xyzw, and the skill's object
+state (:meth:`RailTask.object_observables`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 import mujoco
 import numpy as np
 from dm_control import composer, mjcf
+from dm_control.composer.observation import observable
+from dm_env import specs
 
+from envs.config import EpisodeConfig
+from envs.control import ArmBinding, make_controller
 from envs.events import (
     ROLE_ARM,
     ROLE_PROP,
@@ -30,147 +43,30 @@ from envs.events import (
     ROLE_WORKING,
     ContactMonitor,
     EventLog,
-    HysteresisDetector,
 )
-from envs.props import (
-    Block,
-    BlockParams,
-    ButtonPanel,
-    ButtonParams,
-    Table,
-    TargetRegion,
-    Whiteboard,
-)
+from envs.props import Table
 from envs.robot import HOME_Q, UR5e
 from envs.tools import Tool
 
-SKILL_ALIASES = {"pressing": "press", "pushing": "push", "reaching": "reach", "writing": "write"}
-SKILL_TOOLS = {"press": "presser", "push": "presser", "reach": "presser", "write": "pen"}
+_INSTABILITY_WARNINGS = np.array(
+    [
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    ]
+)
+_UNSTABLE = "MuJoCo flagged non-finite or huge positions, velocities or accelerations"
+#: The tool-tip positions a pose action may ask for, m (a box around the arm's reach).
+POSE_ACTION_BOUNDS = (np.array([-1.0, -1.0, -0.1]), np.array([1.0, 1.0, 1.2]))
 
 
-def canonical_skill(skill: str) -> str:
-    """'press' | 'push' | 'reach' | 'write' from a skill name (RAIL names accepted)."""
-    name = skill.lower()
-    name = SKILL_ALIASES.get(name, name)
-    if name not in SKILL_TOOLS:
-        raise ValueError(
-            f"unknown skill {skill!r}; expected one of {sorted(SKILL_TOOLS)} "
-            f"or {sorted(k.upper() for k in SKILL_ALIASES)}"
-        )
-    return name
-
-
-# ----------------------------------------------------------------------------- summaries
-@dataclass
-class ButtonScore:
-    """One button of the panel.
-
-    Attributes:
-        onset_times: times (s) the cap travel rose to the press threshold.
-        release_times: times (s) it fell below the release threshold.
-        n_presses: number of press onsets.
-        peak_travel: maximum cap travel, m.
-        peak_force: maximum normal force of the tool on the cap, N.
-    """
-
-    onset_times: list[float] = field(default_factory=list)
-    release_times: list[float] = field(default_factory=list)
-    n_presses: int = 0
-    peak_travel: float = 0.0
-    peak_force: float = 0.0
-
-
-@dataclass
-class PressSummary:
-    """Button panel scores.
-
-    Attributes:
-        buttons: one :class:`ButtonScore` per cap, in the demonstrated press order.
-        n_presses: press onsets over all buttons.
-        peak_travel: maximum travel over the caps, m.
-        peak_force: maximum tool-cap normal force over the caps, N.
-        in_order: every button was pressed, and their first presses came in panel order.
-        success: ``in_order`` (every button pressed, in the demonstrated order).
-    """
-
-    buttons: list[ButtonScore] = field(default_factory=list)
-    n_presses: int = 0
-    peak_travel: float = 0.0
-    peak_force: float = 0.0
-    in_order: bool = False
-    success: bool = False
-
-
-@dataclass
-class PushSummary:
-    """Block scores.
-
-    Attributes:
-        displacement: horizontal displacement of the block centre, m.
-        final_goal_distance: horizontal distance block centre - goal centre at the end, m.
-        moved_without_tool: horizontal path length the block travelled while the tool's
-            rod had not touched it for more than 50 ms (a pushed block glides briefly), m.
-        moved_only_by_tool: ``moved_without_tool`` < 2 mm.
-        peak_force: maximum rod-block normal force, N.
-        tilt: final tilt of the block from upright, rad.
-        success: final_goal_distance < goal radius, moved only by the tool, tilt < 0.2 rad.
-    """
-
-    displacement: float = 0.0
-    final_goal_distance: float = np.inf
-    moved_without_tool: float = 0.0
-    moved_only_by_tool: bool = True
-    peak_force: float = 0.0
-    tilt: float = 0.0
-    success: bool = False
-
-
-@dataclass
-class ReachSummary:
-    """Target scores.
-
-    Attributes:
-        closest_approach: minimum distance tool tip - target centre, m.
-        time_within: time the tip spent within the target radius (the tolerance), s.
-        final_distance: tip - target distance at the end, m.
-        success: closest_approach <= target radius.
-    """
-
-    closest_approach: float = np.inf
-    time_within: float = 0.0
-    final_distance: float = np.inf
-    success: bool = False
-
-
-@dataclass
-class WriteSummary:
-    """Pen scores.
-
-    Attributes:
-        pen_on_fraction: fraction of the motion phase's steps with the nib on the board.
-        trace: the ink trace (K, 3): nib-board contact points, world, m, one per step in
-            contact (on the board plane to within half the contact penetration: 0.4 mm
-            measured at 3 N).
-        trace_times: (K,) s.
-        peak_force: maximum nib-board normal force, N.
-        success: pen_on_fraction >= 0.9.
-    """
-
-    pen_on_fraction: float = 0.0
-    trace: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
-    trace_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    peak_force: float = 0.0
-    success: bool = False
-
-
-# ----------------------------------------------------------------------------- tasks
 class TaskMonitor:
     """Per-step scorer of one task.
 
-    :meth:`step` is called once per control step ``k`` after the physics and the
+    :meth:`step` is called once per physics step ``k`` (from 0) after the
     :class:`envs.events.ContactMonitor`; it fills :attr:`series` (name -> array with
-    ``n_steps`` rows, documented per task) and logs the task's events.
-    :meth:`summary` returns the task's summary dataclass.
+    ``n_steps`` rows, documented per task) and logs the task's events.  :meth:`reward` is the
+    skill's score now; :meth:`summary` the task's summary dataclass.
     """
 
     series: dict[str, np.ndarray]
@@ -178,9 +74,25 @@ class TaskMonitor:
     def step(self, k: int, time: float, contacts: ContactMonitor) -> None:
         raise NotImplementedError
 
+    def reward(self) -> float:
+        """The skill's score at this step, in [0, 1]."""
+        raise NotImplementedError
+
     def summary(self, motion_end: float):
         """The summary; ``motion_end`` (s) is when the path's motion ends and the hold begins."""
         raise NotImplementedError
+
+
+@dataclass
+class EpisodeState:
+    """What one episode of a task accumulates: the event log, the contact and task monitors,
+    the physics steps scored, and why it stopped ('' while it runs)."""
+
+    log: EventLog
+    contacts: ContactMonitor
+    monitor: TaskMonitor
+    steps: int = 0
+    failure: str = ""
 
 
 class RailTask(composer.Task):
@@ -188,20 +100,39 @@ class RailTask(composer.Task):
 
     Args:
         obj: RAIL object pose (7,): position m + quaternion xyzw (or RAIL's (N, 7) form).
-        timestep: physics timestep, s (also the control period).
+        config: the episode's clocks and tolerances (the physics timestep is ``config.dt``;
+            an environment's control period is ``config.ik_dt``).
+        control: ``"pose"`` (tool-tip pose actions, through the mink tracker) or ``"joint"``
+            (joint position targets); see :mod:`envs.control`.
+
+    Attributes set before an episode: ``start_q`` (6,) rad, ``joint_noise`` (rad, the half
+    width of a uniform perturbation of ``start_q``), ``mode`` ("dynamic" or "kinematic":
+    kinematic skips the settle hold), ``series_steps`` (rows of the monitors' series).
     """
 
     skill: ClassVar[str] = ""
+    tool_kind: ClassVar[str] = "presser"
 
-    def __init__(self, obj: np.ndarray, timestep: float = 0.002) -> None:
-        self._arena = Table(timestep=timestep)
+    def __init__(
+        self, obj: np.ndarray, config: EpisodeConfig | None = None, control: str = "pose"
+    ) -> None:
+        self.config = cfg = config or EpisodeConfig()
+        self._arena = Table(timestep=cfg.dt)
         self.robot = UR5e()
-        self.tool = Tool(kind=SKILL_TOOLS[self.skill])
+        self.tool = Tool(kind=self.tool_kind)
         self.robot.attach(self.tool, self.robot.attachment_site)
         self._arena.attach(self.robot)
         self._compose(np.asarray(obj, dtype=float))
-        self.set_timesteps(control_timestep=timestep, physics_timestep=timestep)
+        self.set_timesteps(control_timestep=cfg.ik_dt, physics_timestep=cfg.dt)
+        self.controller = make_controller(control, self.tool.kind, cfg)
+        self.start_q = HOME_Q.copy()
+        self.joint_noise = 0.0
+        self.mode = "dynamic"
+        self.series_steps = 0
+        self.state: EpisodeState | None = None
+        self._observables = self._make_observables()
 
+    # ------------------------------------------------------------------ composition
     def _compose(self, obj: np.ndarray) -> None:
         """Build the skill's props from the object pose and attach them to the arena."""
         raise NotImplementedError
@@ -209,10 +140,6 @@ class RailTask(composer.Task):
     @property
     def root_entity(self) -> Table:
         return self._arena
-
-    def get_reward(self, physics) -> float:
-        """composer API; the scores are in :meth:`make_monitor`'s monitor."""
-        return 0.0
 
     def target_geoms(self) -> list:
         """Geoms the tool is meant to touch (none by default)."""
@@ -237,14 +164,6 @@ class RailTask(composer.Task):
         roles[ids(self.target_geoms())] = ROLE_TARGET
         return roles
 
-    def initialize(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
-        """Put a freshly compiled scene in its initial state: arm at HOME_Q, at rest."""
-        mujoco.mj_resetData(model, data)
-        for joint, actuator, q in zip(self.robot.joints, self.robot.actuators, HOME_Q, strict=True):
-            data.qpos[model.joint(joint.full_identifier).qposadr[0]] = q
-            data.ctrl[model.actuator(actuator.full_identifier).id] = q
-        mujoco.mj_forward(model, data)
-
     def prepare_start(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Called with the arm just placed at its start pose (placing moves nothing
         else): resolve what the placement left inconsistent.  Nothing by default."""
@@ -254,308 +173,158 @@ class RailTask(composer.Task):
     ) -> TaskMonitor:
         raise NotImplementedError
 
+    # ------------------------------------------------------------------ observables, spec
+    def object_observables(self) -> dict[str, observable.Observable]:
+        """The skill's object state (none by default)."""
+        return {}
 
-class PressTask(RailTask):
-    """Press the buttons of the panel (:class:`envs.props.ButtonPanel`), in order.
+    def _make_observables(self) -> dict[str, observable.Observable]:
+        tip = self.tool.tip_site
 
-    Series: ``button_travel`` (S, n_caps) m, ``button_force`` (S, n_caps) N.
-    """
+        def tip_quaternion(physics) -> np.ndarray:
+            wxyz = np.empty(4)
+            mujoco.mju_mat2Quat(wxyz, physics.bind(tip).xmat)
+            return wxyz[[1, 2, 3, 0]]
 
-    skill = "press"
-
-    def __init__(self, obj, timestep: float = 0.002, params: ButtonParams | None = None):
-        self._params = params or ButtonParams()
-        super().__init__(obj, timestep)
-
-    def _compose(self, obj):
-        self.panel = ButtonPanel(obj, params=self._params)
-        self._arena.attach(self.panel)
-
-    def target_geoms(self):
-        return list(self.panel.caps)
-
-    def prop_geoms(self):
-        return [self.panel.housing]
-
-    def make_monitor(self, model, data, log, n_steps):
-        return _PressMonitor(self.panel, model, data, log, n_steps)
-
-
-class _PressMonitor(TaskMonitor):
-    def __init__(self, panel: ButtonPanel, model, data, log: EventLog, n_steps: int):
-        self.data, self.log = data, log
-        p = panel.params
-        self.adr = np.array([model.joint(j.full_identifier).qposadr[0] for j in panel.slides])
-        self.bodies = [model.body(b.full_identifier).id for b in panel.cap_bodies]
-        self.names = [model.body(b).name for b in self.bodies]
-        self.detectors = [
-            HysteresisDetector(p.press_threshold, p.release_threshold) for _ in self.bodies
-        ]
-        self.scores = [ButtonScore() for _ in self.bodies]
-        n = len(self.bodies)
-        self.peak_travel, self.peak_force = np.zeros(n), np.zeros(n)
-        self.series = {
-            "button_travel": np.zeros((n_steps, n)),
-            "button_force": np.zeros((n_steps, n)),
+        found = {
+            "joint_positions": observable.MJCFFeature("qpos", self.robot.joints),
+            "joint_velocities": observable.MJCFFeature("qvel", self.robot.joints),
+            "tool_tip_position": observable.MJCFFeature("xpos", tip),
+            "tool_tip_quaternion": observable.Generic(tip_quaternion),
+            **self.object_observables(),
         }
+        for item in found.values():
+            item.enabled = True
+        return found
 
-    def step(self, k, time, contacts):
-        travel = self.data.qpos[self.adr]
-        self.series["button_travel"][k] = travel
-        np.maximum(self.peak_travel, travel, out=self.peak_travel)
-        if contacts.task_force_by_body:
-            force = np.array([contacts.task_force_by_body.get(b, 0.0) for b in self.bodies])
-            self.series["button_force"][k] = force
-            np.maximum(self.peak_force, force, out=self.peak_force)
-        for i, detector in enumerate(self.detectors):
-            edge = detector.update(float(travel[i]))
-            if edge > 0:
-                self.scores[i].onset_times.append(time)
-                self.log.add(time, "press_onset", (self.names[i],), float(travel[i]))
-            elif edge < 0:
-                self.scores[i].release_times.append(time)
-                self.log.add(time, "press_release", (self.names[i],), float(travel[i]))
+    @property
+    def task_observables(self) -> dict[str, observable.Observable]:
+        return self._observables
 
-    def summary(self, motion_end):
-        for score, travel, force in zip(
-            self.scores, self.peak_travel, self.peak_force, strict=True
-        ):
-            score.n_presses = len(score.onset_times)
-            score.peak_travel, score.peak_force = float(travel), float(force)
-        firsts = [s.onset_times[0] for s in self.scores if s.onset_times]
-        in_order = len(firsts) == len(self.scores) and bool(np.all(np.diff(firsts) > 0))
-        return PressSummary(
-            buttons=self.scores,
-            n_presses=sum(s.n_presses for s in self.scores),
-            peak_travel=float(self.peak_travel.max()),
-            peak_force=float(self.peak_force.max()),
-            in_order=in_order,
-            success=in_order,
-        )
+    def action_spec(self, physics) -> specs.BoundedArray:
+        """Pose control: (7,) tool-tip position m (within :data:`POSE_ACTION_BOUNDS`) and
+        orientation quaternion xyzw, reached at the end of the control period.  Joint
+        control: (6,) joint position targets within the joint ranges, rad."""
+        if self.controller.action_size == 7:
+            low, high = POSE_ACTION_BOUNDS
+            return specs.BoundedArray((7,), np.float64, np.r_[low, -np.ones(4)],
+                                      np.r_[high, np.ones(4)], name="tip_pose")  # fmt: skip
+        ranges = physics.bind(self.robot.joints).range
+        return specs.BoundedArray((6,), np.float64, ranges[:, 0].copy(), ranges[:, 1].copy(),
+                                  name="joint_targets")  # fmt: skip
 
-
-class PushTask(RailTask):
-    """Push the block (:class:`envs.props.Block`) into its goal region with the rod.
-
-    Series: ``block_pos`` (S, 3) m, ``block_quat`` (S, 4) xyzw, ``block_force`` (S,) N.
-    """
-
-    skill = "push"
-
-    def __init__(self, obj, timestep: float = 0.002, params: BlockParams | None = None):
-        self._params = params or BlockParams()
-        super().__init__(obj, timestep)
-
-    def _compose(self, obj):
-        self.block = Block(obj, params=self._params)
-        frame = self._arena.add_free_entity(self.block)
-        frame.pos, frame.quat = self.block.start, self.block.start_quat
-        self._arena.mjcf_model.worldbody.add(
-            "geom",
-            name="goal",
-            type="cylinder",
-            pos=self.block.goal,
-            size=[self._params.goal_radius, 0.0005],
-            rgba=[0, 1, 0, 0.4],
-            contype=0,
-            conaffinity=0,
-            group=2,
-        )
-
-    def target_geoms(self):
-        return [self.block.geom]
-
-    def make_monitor(self, model, data, log, n_steps):
-        return _PushMonitor(self.block, model, data, n_steps)
-
-
-class _PushMonitor(TaskMonitor):
-    #: How long a pushed block may glide after the last tool contact, s.
-    GLIDE = 0.05
-
-    def __init__(self, block: Block, model, data, n_steps: int):
-        self.data, self.block = data, block
-        self.body = model.body(block.body.full_identifier).id
-        self.start = data.xpos[self.body].copy()
-        self.last = self.start.copy()
-        self.last_touch = -np.inf
-        self.moved_without_tool = 0.0
-        self.peak_force = 0.0
-        self.series = {
-            "block_pos": np.zeros((n_steps, 3)),
-            "block_quat": np.zeros((n_steps, 4)),
-            "block_force": np.zeros(n_steps),
-        }
-
-    def step(self, k, time, contacts):
-        pos = self.data.xpos[self.body]
-        force = contacts.task_force_by_body.get(self.body, 0.0)
-        if force > 0.0:
-            self.last_touch = time
-        elif time - self.last_touch > self.GLIDE:
-            self.moved_without_tool += float(np.linalg.norm(pos[:2] - self.last[:2]))
-        self.peak_force = max(self.peak_force, force)
-        self.last = pos.copy()
-        self.series["block_pos"][k] = pos
-        self.series["block_quat"][k] = self.data.xquat[self.body][[1, 2, 3, 0]]
-        self.series["block_force"][k] = force
-
-    def summary(self, motion_end):
-        pos = self.data.xpos[self.body]
-        goal_distance = float(np.linalg.norm(pos[:2] - self.block.goal[:2]))
-        z_axis = self.data.xmat[self.body].reshape(3, 3)[:, 2]
-        tilt = float(np.arccos(np.clip(z_axis[2], -1.0, 1.0)))
-        only_tool = self.moved_without_tool < 0.002
-        return PushSummary(
-            displacement=float(np.linalg.norm(pos[:2] - self.start[:2])),
-            final_goal_distance=goal_distance,
-            moved_without_tool=self.moved_without_tool,
-            moved_only_by_tool=bool(only_tool),
-            peak_force=self.peak_force,
-            tilt=tilt,
-            success=bool(
-                goal_distance < self.block.params.goal_radius and only_tool and tilt < 0.2
-            ),
-        )
-
-
-class ReachTask(RailTask):
-    """Bring the tool tip into the target region (:class:`envs.props.TargetRegion`).
-
-    Series: ``target_distance`` (S,) m, tool tip to target centre.
-    """
-
-    skill = "reach"
-
-    def __init__(self, obj, timestep: float = 0.002, radius: float = 0.03):
-        self._radius = radius
-        super().__init__(obj, timestep)
-
-    def _compose(self, obj):
-        self.target = TargetRegion(obj, radius=self._radius)
-        self._arena.attach(self.target)
-
-    def make_monitor(self, model, data, log, n_steps):
-        tip = model.site(self.tool.tip_site.full_identifier).id
-        return _ReachMonitor(self.target, tip, model, data, log, n_steps)
-
-
-class _ReachMonitor(TaskMonitor):
-    def __init__(self, target: TargetRegion, tip: int, model, data, log, n_steps: int):
-        self.data, self.log, self.tip = data, log, tip
-        self.dt = model.opt.timestep
-        self.centre, self.radius = target.centre, target.radius
-        self.inside = False
-        self.summary_ = ReachSummary()
-        self.series = {"target_distance": np.zeros(n_steps)}
-
-    def step(self, k, time, contacts):
-        dist = float(np.linalg.norm(self.data.site_xpos[self.tip] - self.centre))
-        s = self.summary_
-        s.closest_approach = min(s.closest_approach, dist)
-        s.final_distance = dist
-        self.series["target_distance"][k] = dist
-        inside = dist <= self.radius
-        if inside:
-            s.time_within += self.dt
-        if inside != self.inside:
-            self.log.add(time, "target_enter" if inside else "target_exit", ("target",), dist)
-            self.inside = inside
-
-    def summary(self, motion_end):
-        self.summary_.success = bool(self.summary_.closest_approach <= self.radius)
-        return self.summary_
-
-
-class WriteTask(RailTask):
-    """Draw on the whiteboard (:class:`envs.props.Whiteboard`) with the spring-loaded pen.
-
-    Series: ``pen_force`` (S,) N nib-board normal force, ``pen_compression`` (S,) m.
-    """
-
-    skill = "write"
-
-    def _compose(self, obj):
-        self.board = Whiteboard(obj)
-        self._arena.attach(self.board)
-
-    def target_geoms(self):
-        return [self.board.geom]
-
-    def prepare_start(self, model, data):
-        """Push the pen back so its nib rests on the board rather than inside it (a path
-        that starts on the board would otherwise start with the nib deep in the board,
-        and the contact would push it through)."""
-        pen = model.joint(self.tool.pen_joint.full_identifier)
-        adr, travel = pen.qposadr[0], pen.range[1]
-        nib = model.geom(self.tool.working_geom.full_identifier).id
-        board = model.geom(self.board.geom.full_identifier).id
-        for _ in range(5):  # the pen may be tilted: a few fixed-point iterations
-            mujoco.mj_kinematics(model, data)
-            distance = mujoco.mj_geomDistance(model, data, nib, board, 0.01, None)
-            if distance >= 0.0 or data.qpos[adr] >= travel:
-                break
-            data.qpos[adr] = min(travel, data.qpos[adr] - distance)
+    # ------------------------------------------------------------------ the episode's hooks
+    def initialize_episode(self, physics, random_state) -> None:
+        """Arm at home, then at :attr:`start_q`, settled; the monitors start."""
+        model, data = physics.model.ptr, physics.data.ptr
+        self.arm = arm = self.place_home(model, data)
+        warning = data.warning.number
+        self._instability_before = warning[_INSTABILITY_WARNINGS].copy()
+        q = np.array(self.start_q, dtype=float)
+        if self.joint_noise:
+            q = q + random_state.uniform(-self.joint_noise, self.joint_noise, 6)
+        data.qpos[arm.qpos] = q
+        data.qvel[arm.qvel] = 0.0
+        data.ctrl[arm.ctrl] = q
         mujoco.mj_forward(model, data)
+        self.prepare_start(model, data)
+        if self.mode == "dynamic":
+            for _ in range(self.config.settle_steps):
+                mujoco.mj_step(model, data)
+        log = EventLog()
+        self.controller.reset(q, log)
+        self.controller.bind(arm)
+        failure = ""
+        if self._unstable(data):
+            failure = f"unstable: {_UNSTABLE} while settling at the start pose"
+        self._warnings_seen = int(warning.sum())
+        contacts = ContactMonitor(model, data, self.geom_roles(model), log)
+        monitor = self.make_monitor(model, data, log, self.series_steps)
+        self.state = EpisodeState(log, contacts, monitor, failure=failure)
+        self._data, self._substep = data, 0
 
-    def make_monitor(self, model, data, log, n_steps):
-        return _WriteMonitor(self, model, data, log, n_steps)
+    def place_home(self, model: mujoco.MjModel, data: mujoco.MjData) -> ArmBinding:
+        """Reset the scene: arm at HOME_Q at rest, servos on it; the arm's binding."""
+        arm = ArmBinding.of(self.robot, model)
+        mujoco.mj_resetData(model, data)
+        data.qpos[arm.qpos] = HOME_Q
+        data.ctrl[arm.ctrl] = HOME_Q
+        mujoco.mj_forward(model, data)
+        return arm
+
+    def _unstable(self, data: mujoco.MjData) -> bool:
+        return bool((data.warning.number[_INSTABILITY_WARNINGS] > self._instability_before).any())
+
+    def begin_period(self, action: np.ndarray, steps: int) -> None:
+        """Hand ``action`` to the controller for the next ``steps`` physics steps."""
+        self.controller.begin_period(action, steps, (self.state.steps + 1) * self.config.dt)
+        self._substep = 0
+
+    def next_reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """The next substep's ``(q_ref, v_ref)`` (6,) rad, rad/s."""
+        self._substep += 1
+        self.q_ref, v_ref = self.controller.reference(self._substep)
+        return self.q_ref, v_ref
+
+    def before_step(self, physics, action, random_state) -> None:
+        self.begin_period(np.asarray(action, dtype=float), self.physics_steps_per_control_step)
+
+    def before_substep(self, physics, action, random_state) -> None:
+        """Servo targets with velocity feed-forward: ``ctrl = q_ref + (kv / kp) v_ref``."""
+        if not self.controller.solved:
+            return  # no reference this period: the servos hold the last one
+        q_ref, v_ref = self.next_reference()
+        self._data.ctrl[self.arm.ctrl] = q_ref + self.arm.feed_forward * v_ref
+
+    def after_substep(self, physics, random_state) -> None:
+        """Score the physics step just taken (nothing once the episode has failed)."""
+        state, data = self.state, self._data
+        if state.failure:
+            return
+        now = (state.steps + 1) * self.config.dt
+        warnings_now = int(data.warning.number.sum())
+        if warnings_now != self._warnings_seen:
+            self._warnings_seen = warnings_now
+            if self._unstable(data):
+                state.failure = f"unstable: {_UNSTABLE} at t = {now:.3f} s"
+                state.log.add(now, "unstable")
+                return
+        k = state.steps
+        state.steps += 1
+        state.contacts.step(now)
+        state.monitor.step(k, now, state.contacts)
+
+    @property
+    def failure(self) -> str:
+        """Why the episode cannot go on: the physics or the controller ('' while it can)."""
+        return (self.state.failure if self.state else "") or self.controller.failure
+
+    def get_reward(self, physics) -> float:
+        """The skill's score now (:meth:`TaskMonitor.reward`)."""
+        return self.state.monitor.reward() if self.state else 0.0
+
+    def should_terminate_episode(self, physics) -> bool:
+        return bool(self.failure)
+
+    def finish(self, motion_end: float):
+        """End the open contact intervals and return the task's summary."""
+        self.state.contacts.close()
+        return self.state.monitor.summary(motion_end=motion_end)
 
 
-class _WriteMonitor(TaskMonitor):
-    def __init__(self, task: WriteTask, model, data, log, n_steps: int):
-        self.data, self.log = data, log
-        self.dt = model.opt.timestep
-        self.board = model.geom(task.board.geom.full_identifier).id
-        self.pen_adr = model.joint(task.tool.pen_joint.full_identifier).qposadr[0]
-        self.points: list[np.ndarray] = []
-        self.times: list[float] = []
-        self.peak_force = 0.0
-        self.on = False
-        self.series = {"pen_force": np.zeros(n_steps), "pen_compression": np.zeros(n_steps)}
+def make_task(
+    skill: str, obj: np.ndarray, config: EpisodeConfig | None = None, control: str = "pose"
+) -> RailTask:
+    """The scene of ``skill`` (a registered name, see :func:`envs.skill.get_skill`) built
+    from the object pose ``obj`` (7,), with the skill's default props."""
+    from envs.skill import get_skill
 
-    def step(self, k, time, contacts):
-        on_board = [c for c in contacts.task_contacts if c.target_geom == self.board]
-        force = sum(c.force for c in on_board)
-        if on_board:  # one ink point per step
-            self.points.append(on_board[0].position)
-            self.times.append(time)
-        self.peak_force = max(self.peak_force, force)
-        self.series["pen_force"][k] = force
-        self.series["pen_compression"][k] = self.data.qpos[self.pen_adr]
-        if bool(on_board) != self.on:
-            self.on = bool(on_board)
-            self.log.add(time, "pen_down" if self.on else "pen_up", ("pen", "board"), force)
-
-    def summary(self, motion_end):
-        times = np.asarray(self.times)
-        n_motion = max(1, int(round(motion_end / self.dt)))
-        fraction = min(1.0, int(np.count_nonzero(times <= motion_end + 1e-9)) / n_motion)
-        return WriteSummary(
-            pen_on_fraction=fraction,
-            trace=np.asarray(self.points).reshape(-1, 3),
-            trace_times=times,
-            peak_force=self.peak_force,
-            success=bool(fraction >= 0.9),
-        )
-
-
-TASKS: dict[str, type[RailTask]] = {
-    "press": PressTask,
-    "push": PushTask,
-    "reach": ReachTask,
-    "write": WriteTask,
-}
-
-
-def make_task(skill: str, obj: np.ndarray, timestep: float = 0.002) -> RailTask:
-    """Build the scene of ``skill`` from the object pose ``obj`` (7,) with default props."""
-    return TASKS[canonical_skill(skill)](obj, timestep=timestep)
+    return get_skill(skill).task(obj, config=config, control=control)
 
 
 def compile_task(task: RailTask) -> tuple[mujoco.MjModel, mujoco.MjData]:
-    """Compile a task's scene and put it in its initial state: (MjModel, MjData)."""
+    """Compile a task's scene with the arm at home, at rest: (MjModel, MjData)."""
     physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
     model, data = physics.model.ptr, physics.data.ptr
-    task.initialize(model, data)
+    task.place_home(model, data)
     return model, data

@@ -69,7 +69,6 @@ FALLBACK_SOLVERS = ("quadprog", "clarabel")
 class TrackerConfig:
     """Tracker parameters (units: m, rad, s)."""
 
-    dt: float = 0.002
     position_cost: float = 1.0
     orientation_cost: tuple[float, float, float] = (0.3, 0.3, 0.03)
     posture_cost: float = 1e-4
@@ -316,15 +315,13 @@ class Tracker:
             return v
         raise mink.NoSolutionFound(f"daqp (exit flag {exitflag}), then {self.fallback_solvers}")
 
-    def step(
-        self, position: np.ndarray, quat_xyzw: np.ndarray, dt: float | None = None
-    ) -> np.ndarray:
+    def step(self, position: np.ndarray, quat_xyzw: np.ndarray, dt: float) -> np.ndarray:
         """One IK step toward the target pose; integrates ``q_ref`` in place.
 
         Args:
             position: target tip position (3,), m.
             quat_xyzw: target tip orientation (4,), xyzw.
-            dt: step length, s (default: the configured control period).
+            dt: step length, s (the IK period).
 
         Returns:
             v_ref (6,), rad/s: the joint velocity of this step (the feed-forward).
@@ -332,7 +329,6 @@ class Tracker:
         Raises:
             mink.NoSolutionFound: if no QP solver finds a solution.
         """
-        dt = self.config.dt if dt is None else dt
         self.set_target(position, quat_xyzw)
         v = self._solve(dt)
         self.configuration.integrate_inplace(v, dt)

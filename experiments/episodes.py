@@ -1,8 +1,8 @@
 """One RAIL episode as the job sees it: a picklable spec in, a CSV row and a recording out.
 
 :func:`run_spec` runs in a worker process: it calls :func:`envs.run_episode`, flattens the
-result into one row of ``results.csv`` (columns :func:`result_columns`; lengths in m, forces
-in N, times in s, angles in rad) and, when asked, converts the episode's time series into an
+result into one row of ``results.csv`` (an :class:`experiments.episode_row.EpisodeRow`) and,
+when asked, converts the episode's time series into an
 :class:`experiments.recording.EpisodeRecording`, subsampled to :data:`RECORD_RATE_HZ`; with
 ``EpisodeSpec.video`` it renders the episode to an MP4 there as it runs
 (:class:`experiments.video.VideoRecorder`, the ``recorder`` of :func:`envs.run_episode`), and
@@ -26,6 +26,7 @@ import numpy as np
 
 import envs
 from envs.trajectory import resample_quaternions
+from experiments.episode_row import EpisodeRow
 from experiments.executor import run_tasks
 from experiments.recording import EpisodeRecording, SceneGeom, VideoFile
 from experiments.results import ResultsTable
@@ -40,35 +41,6 @@ RECORD_RATE_HZ = 30.0
 GEOM_KINDS = {"box", "capsule", "cylinder", "sphere", "ellipsoid", "plane"}
 _ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
 JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
-
-#: The columns that identify an episode: a rerun skips an episode whose key is in results.csv
-#: (unless that row is a crash) and replaces its row when it runs it again.
-KEY_COLUMNS = (
-    "skill", "group", "config", "start_group", "start_pose", "method", "train_users",
-    "test_user", "demo", "seed", "mode", "orientation", "smoke", "code_version",
-)  # fmt: skip
-BASE_COLUMNS = (
-    "skill", "config", "group", "start_group", "method", "params", "train_users", "test_user",
-    "demo", "start_pose", "mode", "orientation", "smoke", "seed", "code_version", "success",
-    "valid", "invalid_reason", "crashed", "reason", "completed", "tracking_rms",
-    "tracking_max",
-    "unwanted_contacts", "ik_failures", "ik_fallbacks", "joint_limit_hits", "physics_warnings",
-    "start_converged", "fit_seconds", "episode_seconds", "sim_time",
-)  # fmt: skip
-SUMMARY_TYPES = {
-    "press": envs.PressSummary,
-    "push": envs.PushSummary,
-    "reach": envs.ReachSummary,
-    "write": envs.WriteSummary,
-}
-#: Extra per-skill columns derived from the summary (beyond its scalar fields).
-DERIVED_COLUMNS = {
-    "press": ("cap_0_presses", "cap_1_presses", "first_onset"),
-    "push": (),
-    "reach": (),
-    "write": ("ink_points",),
-}
-
 
 @dataclass(frozen=True)
 class EpisodeSpec:
@@ -111,7 +83,7 @@ class EpisodeSpec:
     video: str = ""
 
     def identity(self) -> dict:
-        """The row's identity cells (:data:`KEY_COLUMNS`, plus ``params``)."""
+        """The row's identity fields (:data:`experiments.episode_row.IDENTITY_COLUMNS`)."""
         return {
             "skill": self.skill,
             "config": self.config,
@@ -194,38 +166,6 @@ def load_outcome(row: dict, path: Path) -> EpisodeOutcome:
         return EpisodeOutcome(row, None, series, data["path"], data["demonstration"])
 
 
-def summary_columns(skill: str) -> tuple[str, ...]:
-    scalar = tuple(
-        f.name
-        for f in dataclasses.fields(SUMMARY_TYPES[skill])
-        if f.type in ("int", "float", "bool") and f.name != "success"
-    )
-    return (*scalar, *DERIVED_COLUMNS[skill], "task_success")
-
-
-def result_columns(skill: str) -> tuple[str, ...]:
-    """The columns of ``results.csv`` for ``skill``."""
-    return (*BASE_COLUMNS, *summary_columns(skill))
-
-
-def _summary_row(skill: str, summary) -> dict:
-    if summary is None:
-        return {}
-    row = {
-        name: getattr(summary, name) for name in summary_columns(skill) if hasattr(summary, name)
-    }
-    row["task_success"] = summary.success
-    if skill == "press":
-        buttons = summary.buttons
-        for k in range(2):
-            row[f"cap_{k}_presses"] = buttons[k].n_presses if k < len(buttons) else 0
-        onsets = [t for b in buttons for t in b.onset_times]
-        row["first_onset"] = min(onsets) if onsets else ""
-    elif skill == "write":
-        row["ink_points"] = len(summary.trace)
-    return row
-
-
 def _episode_config(spec: EpisodeSpec) -> envs.EpisodeConfig:
     config = envs.EpisodeConfig()
     if spec.short:
@@ -262,27 +202,26 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
     if video is not None:
         log.debug("%s: video %s in %.2f s", spec.entity_path, video.error or "written",
                   video.seconds)  # fmt: skip
-    row = {
+    row = EpisodeRow(
         **spec.identity(),
-        "success": result.success,
-        "valid": result.valid,
-        "invalid_reason": result.invalid_reason,
-        "crashed": False,
-        "reason": result.reason,
-        "completed": result.completed,
-        "tracking_rms": result.tracking_rms,
-        "tracking_max": result.tracking_max,
-        "unwanted_contacts": result.unwanted_contacts,
-        "ik_failures": result.ik_failures,
-        "ik_fallbacks": result.ik_fallbacks,
-        "joint_limit_hits": result.joint_limit_hits,
-        "physics_warnings": result.physics_warnings,
-        "start_converged": getattr(result.start, "converged", ""),
-        "fit_seconds": spec.fit_seconds,
-        "episode_seconds": seconds,
-        "sim_time": result.sim_time,
-        **_summary_row(spec.skill, result.task),
-    }
+        success=result.success,
+        valid=result.valid,
+        invalid_reason=result.invalid_reason,
+        reason=result.reason,
+        completed=result.completed,
+        tracking_rms=result.tracking_rms,
+        tracking_max=result.tracking_max,
+        unwanted_contacts=result.unwanted_contacts,
+        ik_failures=result.ik_failures,
+        ik_fallbacks=result.ik_fallbacks,
+        joint_limit_hits=result.joint_limit_hits,
+        physics_warnings=result.physics_warnings,
+        start_converged=getattr(result.start, "converged", None),
+        fit_seconds=spec.fit_seconds,
+        episode_seconds=seconds,
+        sim_time=result.sim_time,
+        task=envs.get_skill(spec.skill).summary_cells(result.task),
+    ).cells()
     video_path = str(video_file[0]) if video_file else ""
     if result.series is None or len(result.series.time) == 0:
         return EpisodeOutcome(row, None, {}, spec.path, spec.demonstration, video_path)
@@ -298,9 +237,8 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
 
 def crash_row(spec: EpisodeSpec, reason: str) -> dict:
     """The row of an episode whose worker crashed (``reason``: an exception or a signal)."""
-    return {**spec.identity(), "success": False, "valid": False, "crashed": True,
-            "reason": f"crashed: {reason}", "completed": False,
-            "fit_seconds": spec.fit_seconds}  # fmt: skip
+    return EpisodeRow(**spec.identity(), crashed=True, reason=f"crashed: {reason}",
+                      fit_seconds=spec.fit_seconds).cells()  # fmt: skip
 
 
 def run_episodes(
@@ -342,12 +280,14 @@ def _subsample(times: np.ndarray) -> np.ndarray:
 
 
 def _report_series(skill: str, result: envs.EpisodeResult, keep: np.ndarray) -> dict:
+    """The time series the report draws (subsampled) and the skill's ink trace (``ink``)."""
     series = result.series
     out = {"time": series.time[keep], "tip": series.tip[keep]}
     for name, values in series.task.items():
         out[name] = np.asarray(values)[keep]
-    if skill == "write" and result.task is not None:
-        out["ink"] = np.asarray(result.task.trace)
+    trace = envs.get_skill(skill).trace
+    if trace is not None and result.task is not None:
+        out["ink"] = np.asarray(getattr(result.task, trace))
     return out
 
 
@@ -362,14 +302,6 @@ def record_steps(times: np.ndarray, rate_hz: float) -> np.ndarray:
     keep = keep[keep < len(times)]
     return keep if keep[-1] == len(times) - 1 else np.append(keep, len(times) - 1)
 
-
-#: Task series equal to ``contact_force_n`` (the tool's normal force on the task targets,
-#: here one target): not recorded twice.
-DUPLICATE_SERIES = frozenset({"block_force", "pen_force"})
-#: Task series with one column per button cap (PRESSING), recorded as one signal each with a
-#: series per cap; ``button_force`` is the press contact force split by cap (its sum is
-#: ``contact_force``), recorded as ``contact_force_n``.
-PER_CAP_SERIES = {"button_travel": "button_travel_m", "button_force": "contact_force_n"}
 
 #: Event kind (or ``kind:`` prefix) -> what its magnitude is, its unit, and the factor from
 #: the event's SI magnitude (:class:`envs.events.EventLog`) to that unit.
@@ -399,6 +331,25 @@ def event_text(event: envs.Event) -> str:
     return f"{bodies}: {value}" if bodies else value
 
 
+def _signals(skill: envs.Skill, series: envs.TimeSeries, keep: np.ndarray) -> tuple[dict, dict]:
+    """The recording's scalar signals (name -> (S,) or (S, n)) and the names of the columns
+    of the (S, n) ones: the tip error, the tool's contact force on the task targets (unless
+    the skill records its own ``contact_force_n``, split by target) and the skill's
+    ``recorded`` series."""
+    signals = {"tip_error_m": np.linalg.norm(series.tip[keep] - series.target[keep], axis=1)}
+    signal_series = {}
+    if all(s.name != "contact_force_n" for s in skill.recorded.values()):
+        signals["contact_force_n"] = np.asarray(series.contact_force)[keep]
+    for name, recorded in skill.recorded.items():
+        values = np.asarray(series.task[name])[keep]
+        signals[recorded.name] = values
+        if recorded.columns is not None:
+            signal_series[recorded.name] = tuple(
+                f"{recorded.columns}_{k}" for k in range(values.shape[1])
+            )
+    return signals, signal_series
+
+
 def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) -> EpisodeRecording:
     series = result.series
     times = series.time[keep]
@@ -418,17 +369,7 @@ def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) 
     # Only the bodies something is drawn on: a frame without geoms needs no pose.
     drawn = {g.body for g in geoms}
     bodies = [i for i, name in enumerate(series.body_names) if name in drawn]
-    signals = {"tip_error_m": np.linalg.norm(series.tip[keep] - series.target[keep], axis=1)}
-    signal_series = {}
-    if "button_force" not in series.task:
-        signals["contact_force_n"] = np.asarray(series.contact_force)[keep]
-    for name, values in series.task.items():
-        values = np.asarray(values)[keep]
-        if name in PER_CAP_SERIES:
-            signals[PER_CAP_SERIES[name]] = values
-            signal_series[PER_CAP_SERIES[name]] = tuple(f"cap_{k}" for k in range(values.shape[1]))
-        elif values.ndim == 1 and name not in DUPLICATE_SERIES:
-            signals[f"{name}_{'n' if 'force' in name else 'm'}"] = values
+    signals, signal_series = _signals(envs.get_skill(spec.skill), series, keep)
     events = tuple(
         (float(e.time), str(e.kind), event_text(e))
         for e in result.events

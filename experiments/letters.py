@@ -32,14 +32,13 @@ import numpy as np  # noqa: E402
 from experiments import capture  # noqa: E402
 from experiments.code_version import code_version  # noqa: E402
 from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
+from experiments.episode_row import KEY_COLUMNS, result_columns  # noqa: E402
 from experiments.episodes import (  # noqa: E402
-    KEY_COLUMNS,
     EpisodeOutcome,
     EpisodeSpec,
     crash_row,
     load_outcome,
     plot_data_path,
-    result_columns,
     run_episodes,
 )
 from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted  # noqa: E402

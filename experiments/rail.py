@@ -38,7 +38,7 @@ Where it writes (:mod:`experiments.outputs`): the full run (``--method all --gro
 every user and placement, default settings) to ``reports/rail/<skill>``, any other to a run
 folder under ``runs/rail/``, unless ``--out``. Episodes run in worker processes
 (:mod:`experiments.executor`); each finished episode is appended to ``results.csv`` at once,
-keyed by its identity (:data:`experiments.episodes.KEY_COLUMNS`, code version included), and
+keyed by its identity (:data:`experiments.episode_row.KEY_COLUMNS`, code version included), and
 a rerun of the same command skips the episodes the same code finished there (``--force``
 reruns them). A crashed episode is its own row and is rerun on resume; Ctrl-C or SIGTERM
 keeps every finished row, prints the command that resumes and exits 130. ``README.md`` and
@@ -63,6 +63,7 @@ from pathlib import Path
 
 import numpy as np
 
+from envs.skill import UnknownSkillError, get_skill, skill_names
 from experiments import capture
 from experiments.cli import (
     HelpFormatter,
@@ -73,13 +74,12 @@ from experiments.cli import (
 )
 from experiments.code_version import code_version
 from experiments.data import rail as rail_data
+from experiments.episode_row import KEY_COLUMNS, result_columns
 from experiments.episodes import (
-    KEY_COLUMNS,
     EpisodeOutcome,
     EpisodeSpec,
     load_outcome,
     plot_data_path,
-    result_columns,
     run_episodes,
 )
 from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted
@@ -98,13 +98,10 @@ from mcelmap.errors import ConfigurationError
 
 log = logging.getLogger(__name__)
 
-SKILLS = {"press": "PRESSING", "push": "PUSHING", "reach": "REACHING", "write": "WRITING"}
 N_NODES = 100
 SMOKE_EPISODES = 2
 #: The training groupings (``--group``), in report order.
 GROUPINGS = ("start", "placement")
-#: Skills whose start poses are pooled in the ``start`` grouping (see the module doc).
-POOLED_START_SKILLS = frozenset({"write"})
 #: The ``start_group`` of a model fitted over every start pose.
 ALL_STARTS = "all"
 
@@ -162,11 +159,11 @@ def training_groups(
 ) -> dict[tuple[int, str], list[rail_data.Demonstration]]:
     """The demonstrations each model learns from (and is tested on), keyed by (configuration,
     start group), keys ascending, order kept. ``grouping="start"``: start group
-    ``str(start_pose)``, except for :data:`POOLED_START_SKILLS`; ``"placement"`` (and the
+    ``str(start_pose)``, except for skills with ``pooled_starts``; ``"placement"`` (and the
     pooled skills): :data:`ALL_STARTS`."""
     if grouping not in GROUPINGS:
         raise ValueError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
-    per_start = grouping == "start" and skill not in POOLED_START_SKILLS
+    per_start = grouping == "start" and not get_skill(skill).pooled_starts
     groups: dict[tuple[int, str], list[rail_data.Demonstration]] = {}
     for demo in demos:
         start = str(demo.start_pose) if per_start else ALL_STARTS
@@ -196,7 +193,7 @@ def plan_episodes(
         missing = sorted(set(options.configs) - set(configs))
         if missing:
             raise SystemExit(
-                f"error: --config {missing}: {SKILLS[options.skill]} has configurations {configs}"
+                f"error: --config {missing}: {options.skill} has configurations {configs}"
             )
         configs = sorted(options.configs)
     elif options.smoke:
@@ -281,7 +278,7 @@ def run_job(options: JobOptions) -> int:
     data_dir = rail_data.find_or_download(options.data_dir)
     # Without --users the job learns from every user present, so it loads them all.
     users = sorted({*options.users, *(options.test_users or ())}) if options.users else None
-    demos = rail_data.load_skill(data_dir, SKILLS[options.skill], users=users)
+    demos = rail_data.load_skill(data_dir, get_skill(options.skill).data, users=users)
     specs, fits = plan_episodes(options, demos)
     columns = result_columns(options.skill)
     table = ResultsTable(options.out / "results.csv", columns, KEY_COLUMNS)
@@ -324,19 +321,22 @@ def run_job(options: JobOptions) -> int:
         log.warning("dropped %d rows of other code versions from %s", dropped, table.path)
     table.save(result_order)
     elapsed = time.perf_counter() - started
-    from experiments.rail_report import summary_table, write_report
+    from experiments.rail_report import RunFacts, summary_table, write_report
 
     # The report is of every row the current code made here, this run's and earlier ones'.
     current = sorted((r for r in table.rows if r["code_version"] == code_version()),
                      key=result_order)  # fmt: skip
     outcomes = [load_outcome(r, plot_data_path(options.out, table.key(r))) for r in current]
-    write_report(options, outcomes, fits, elapsed, ran=len(todo),
-                 other_versions=len(table.rows) - len(current))  # fmt: skip
+    facts = RunFacts(command=command_line("rail", options.argv), groupings=options.groupings,
+                     jobs=options.jobs, mode=options.mode, elapsed=elapsed, ran=len(todo),
+                     other_versions=len(table.rows) - len(current),
+                     record=recorder.path if recorder else None)  # fmt: skip
+    write_report(options.out, options.skill, outcomes, fits, facts)
     write_run_info(options.out, "rail", options.argv, elapsed_seconds=round(elapsed, 1),
                    jobs=options.jobs, episodes=len(outcomes), ran=len(todo),
                    other_versions=len(table.rows) - len(current),
                    recording=str(recorder.path) if recorder else None)  # fmt: skip
-    print(summary_table(outcomes))
+    print(summary_table(outcomes, get_skill(options.skill)))
     videos = sum(bool(outcome.video) for outcome in fresh)
     print(f"{len(todo)} episodes run in {elapsed:.1f} s, {len(specs) - len(todo)} already done; "
           f"wrote {options.out}/" + (f" and {recorder.path}" if recorder else "")
@@ -403,9 +403,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def skill_argument(text: str) -> str:
+    """``--skill``: a registered skill's name (a plug-in ``package.module:NAME`` is imported
+    and registered); an unknown one is a one-line usage error."""
+    try:
+        return get_skill(text).name
+    except UnknownSkillError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``run``."""
-    parser.add_argument("--skill", required=True, choices=sorted(SKILLS))
+    parser.add_argument("--skill", required=True, type=skill_argument, metavar="SKILL",
+                        help=f"one of {', '.join(skill_names())}, or package.module:NAME for a "
+                        "skill defined elsewhere (an envs.skill.Skill)")  # fmt: skip
     parser.add_argument(
         "--method",
         metavar="SPEC",

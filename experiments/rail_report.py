@@ -8,6 +8,7 @@ import inspect
 import json
 import textwrap
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -16,19 +17,36 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from envs.skill import Skill, get_skill  # noqa: E402
 from experiments.episodes import EpisodeOutcome  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
 from experiments.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
-from experiments.provenance import command_line  # noqa: E402
-from experiments.rail import ALL_STARTS, POOLED_START_SKILLS  # noqa: E402
+from experiments.rail import ALL_STARTS  # noqa: E402
 from experiments.rail import GROUPINGS as JOB_GROUPINGS  # noqa: E402
 
-SKILL_SIGNALS = {
-    "press": ("button_travel", "cap travel (mm)", 1e3),
-    "push": ("block_pos", "block displacement (mm)", 1e3),
-    "reach": ("target_distance", "distance to target (mm)", 1e3),
-    "write": ("pen_compression", "pen compression (mm)", 1e3),
-}
+
+@dataclass(frozen=True)
+class RunFacts:
+    """What a report says about the run that rebuilt it.
+
+    Attributes:
+        command: the command as typed (:func:`experiments.provenance.command_line`).
+        groupings: the training groupings run (``--group``).
+        jobs: worker processes; mode: "dynamic" or "kinematic".
+        elapsed: wall time of the episodes run now, s; ran: how many ran now (the others
+            came from earlier runs of the same code in the folder).
+        other_versions: rows of other code kept in results.csv, left out of the report.
+        record: the Rerun recording written, or None.
+    """
+
+    command: str
+    groupings: tuple[str, ...]
+    jobs: int
+    mode: str
+    elapsed: float
+    ran: int
+    other_versions: int = 0
+    record: Path | None = None
 
 
 #: Training groupings (``--group`` of :mod:`experiments.rail`) in report order, with the words
@@ -99,8 +117,12 @@ def _success(rows: list[dict]) -> str:
     return f"{sum(_is_true(x['success']) for x in rows)}/{len(rows)}"
 
 
-def summary_rows(outcomes: list[EpisodeOutcome], with_group: bool = True) -> list[dict]:
-    """One row per (grouping, method, configuration): success, tracking, contacts, task."""
+def summary_rows(
+    outcomes: list[EpisodeOutcome], skill: Skill, with_group: bool = True
+) -> list[dict]:
+    """One row per (grouping, method, configuration): success, tracking, contacts, and the
+    skill's own column (``skill.report_column``)."""
+    column = skill.report_column
     rows = []
     for (group, method, config), members in _groups(outcomes).items():
         r = [o.row for o in members]
@@ -118,14 +140,8 @@ def summary_rows(outcomes: list[EpisodeOutcome], with_group: bool = True) -> lis
             "invalid": sum(_is_true(x["completed"]) and not _is_true(x["valid"]) for x in r),
             "crashed": sum(_is_true(x.get("crashed")) for x in r),
         }
-        if "n_presses" in r[0]:
-            entry["presses (mean)"] = f"{_mean(x['n_presses'] for x in r):.2f}"
-        if "final_goal_distance" in r[0]:
-            entry["goal distance (mm)"] = f"{1e3 * _mean(x['final_goal_distance'] for x in r):.1f}"
-        if "closest_approach" in r[0]:
-            entry["closest approach (mm)"] = f"{1e3 * _mean(x['closest_approach'] for x in r):.1f}"
-        if "pen_on_fraction" in r[0]:
-            entry["pen on board"] = f"{_mean(x['pen_on_fraction'] for x in r):.2f}"
+        mean = column.scale * _mean(x.get(column.field, "") for x in r)
+        entry[column.label] = f"{mean:.{column.digits}f}"
         rows.append(entry)
     return rows
 
@@ -162,10 +178,10 @@ def markdown_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def summary_table(outcomes: list[EpisodeOutcome]) -> str:
-    """The end-of-run table: success, presses, tracking error, contacts per grouping, method
-    and configuration."""
-    return markdown_table(summary_rows(outcomes))
+def summary_table(outcomes: list[EpisodeOutcome], skill: Skill) -> str:
+    """The end-of-run table: success, tracking error, contacts and the skill's column per
+    grouping, method and configuration."""
+    return markdown_table(summary_rows(outcomes, skill))
 
 
 PANEL_COLUMNS = 4
@@ -227,13 +243,12 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path, fits=None) -> None:
-    """One panel per (grouping, method, configuration): the task signal of every episode
-    (press: the travel of each cap, the first solid and the second dashed, with the press
-    threshold)."""
-    from envs.props import ButtonParams
-
-    key, label, scale = SKILL_SIGNALS[skill]
+def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=None) -> None:
+    """One panel per (grouping, method, configuration): the skill's signal (``skill.signal``)
+    of every episode; a series with columns (press: the travel of each cap) draws the first
+    solid and the second dashed; the signal's threshold dotted."""
+    signal = skill.signal
+    key, label, scale = signal.series, signal.label, signal.scale
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 3.0))
     for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
@@ -243,28 +258,21 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: str, path: Path, fits=No
                 continue
             colour = f"C{k % 10}"
             values = np.asarray(series[key])
-            if skill == "push":  # displacement of the block from where it started
+            if signal.from_start:  # e.g. the block's displacement from where it started
                 values = np.linalg.norm(values - values[0], axis=1)
-            if skill == "press" and values.ndim == 2:
+            if values.ndim == 2:
                 for cap, style in zip(range(values.shape[1]), ("-", "--"), strict=False):
                     ax.plot(series["time"], scale * values[:, cap], lw=0.8, ls=style, color=colour)
             else:
                 ax.plot(series["time"], scale * values, lw=0.8, color=colour)
-        if skill == "press":
-            ax.axhline(scale * ButtonParams().press_threshold, color="k", lw=0.6, ls=":")
+        if signal.threshold is not None:
+            ax.axhline(scale * signal.threshold, color="k", lw=0.6, ls=":")
         ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.set_xlabel("time (s)", fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    titles = {
-        "press": "Cap travel per episode (one colour per episode): first cap solid, second "
-        "dashed; dotted: the press threshold",
-        "push": "Block displacement from its start, per episode",
-        "reach": "Tool-tip distance to the target centre, per episode",
-        "write": "Pen spring compression, per episode",
-    }
-    _figure_title(fig, titles[skill])
+    _figure_title(fig, signal.title)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -372,11 +380,10 @@ def method_rows(fits: dict) -> list[dict]:
     return rows
 
 
-def _grouping_text(options, fits: dict) -> str:
-    groupings = getattr(options, "groupings", ("start",))
+def _grouping_text(skill: Skill, groupings: tuple[str, ...]) -> str:
     lines = []
     for grouping in groupings:
-        if options.skill in POOLED_START_SKILLS:
+        if skill.pooled_starts:
             lines.append(
                 f"- `--group {grouping}`: the demonstrations of this skill start 3-4 cm apart on "
                 "one board (one placement), so one model is fitted over all of them (start "
@@ -445,38 +452,12 @@ def _invalid_text(row: dict) -> str:
     return f"invalid: {row['invalid_reason']}" if row.get("invalid_reason") else ""
 
 
-def success_definition(skill: str) -> str:
-    """What the task's success flag means for ``skill``, with the scene's own thresholds."""
-    from envs.props import BlockParams, ButtonParams
-    from envs.tasks import ReachTask
-
-    press_mm = 1e3 * ButtonParams().press_threshold
-    goal_mm = 1e3 * BlockParams().goal_radius
-    reach_mm = 1e3 * inspect.signature(ReachTask).parameters["radius"].default
-    return {
-        "press": f"both caps pressed (a press: the cap travels at least {press_mm:g} mm), the "
-        "first press of each in the demonstrated (panel) order",
-        "push": f"the block's centre ends within {goal_mm:g} mm (horizontally) of the goal's "
-        "centre, the block moved only by the tool (less than 2 mm of travel while the rod "
-        "had not touched it for 50 ms) and it ends tilted less than 0.2 rad",
-        "reach": f"the tool tip comes within {reach_mm:g} mm of the target's centre",
-        "write": "the pen's nib touches the board during at least 90% of the motion",
-    }[skill]
-
-
-def terms_text(skill: str) -> str:
+def terms_text(skill: Skill) -> str:
     """The report's definitions: what each column means, with units."""
-    extra = {
-        "press": "- `presses (mean)`: press onsets per episode over both caps (a count).",
-        "push": "- `goal distance (mm)`: the block centre's final horizontal distance to the "
-        "goal centre.",
-        "reach": "- `closest approach (mm)`: the smallest tool tip - target centre distance.",
-        "write": "- `pen on board`: the fraction of the motion with the nib on the board (no "
-        "unit).",
-    }[skill]
+    extra = f"- `{skill.report_column.label}`: {skill.report_column.definition}."
     return f"""- **success**: the episode ran to its end (not `stopped`), it is valid, it made no
   unwanted contact, and the task succeeded:
-  {success_definition(skill)}.
+  {skill.success_text()}.
 - **valid**: the arm followed the planned path: no IK failure (every IK solve's reference tip
   within 1 mm of its target), no joint within 1° of its limit, no MuJoCo warning, tool-tip
   tracking error at most 30 mm (`envs.episode.validity`). `invalid` counts the episodes that
@@ -497,25 +478,20 @@ def terms_text(skill: str) -> str:
 
 
 def write_report(
-    options,
-    outcomes: list[EpisodeOutcome],
-    fits: dict,
-    elapsed: float,
-    ran: int | None = None,
-    other_versions: int = 0,
+    out: Path, skill: Skill | str, outcomes: list[EpisodeOutcome], fits: dict, run: RunFacts
 ) -> None:
-    """README.md and the figures of ``options.out`` from ``outcomes`` (every row of the
-    current code there); ``ran`` of them ran now, in ``elapsed`` s; ``other_versions``: rows
-    of other code kept in results.csv and left out of the report."""
-    out = options.out
+    """README.md and the figures of ``out`` for ``skill`` from ``outcomes`` (every row of the
+    current code there) and ``fits`` (keyed by (grouping, configuration, start group, method
+    spec): ``{"model", "train", "seconds", "params"}``); ``run`` says how they were made."""
+    skill = get_skill(skill)
     outcomes = label_settings(outcomes)
-    ran = len(outcomes) if ran is None else ran
+    ran = run.ran
     missing_series = sum(1 for o in outcomes if not len(o.path))
     figures = ["success.png", "paths.png", "signals.png"]
     plot_paths(outcomes, fits, out / "paths.png")
-    plot_signals(outcomes, options.skill, out / "signals.png", fits)
+    plot_signals(outcomes, skill, out / "signals.png", fits)
     plot_success(outcomes, out / "success.png")
-    if options.skill == "write":
+    if skill.trace is not None:
         plot_ink(outcomes, out / "ink.png", fits)
         figures.append("ink.png")
     fit_rows = [
@@ -541,16 +517,16 @@ def write_report(
         if failures
         else "None."
     )
-    command = command_line("rail", options.argv)
+    command = run.command
     earlier = (
         f", {len(outcomes) - ran} of them from earlier runs of the same code in this folder"
         if ran < len(outcomes)
         else ""
     )
     kept = (
-        f" results.csv also keeps {other_versions} rows of other code versions (column "
+        f" results.csv also keeps {run.other_versions} rows of other code versions (column "
         "`code_version`), not shown here."
-        if other_versions
+        if run.other_versions
         else ""
     )
     unplotted = (
@@ -560,23 +536,21 @@ def write_report(
         else ""
     )
     record = (
-        f"\nRecording: `{options.record}`; open it with `rerun {options.record}`.\n"
-        if options.record
-        else ""
+        f"\nRecording: `{run.record}`; open it with `rerun {run.record}`.\n" if run.record else ""
     )
     by_grouping: dict[str, list[EpisodeOutcome]] = defaultdict(list)
     for outcome in outcomes:
         by_grouping[_row_group(outcome.row)].append(outcome)
     summaries = "\n\n".join(
         f"### {GROUP_HEADINGS.get(g, g)}\n\n"
-        + markdown_table(summary_rows(by_grouping[g], with_group=False))
+        + markdown_table(summary_rows(by_grouping[g], skill, with_group=False))
         for g in sorted(by_grouping, key=_group_rank)
     )
     text = (
-        f"""# RAIL {options.skill}
+        f"""# RAIL {skill.name}
 
-Rebuilt by `{command}`: {len(outcomes)} episodes{earlier}; {ran} run in {elapsed:.0f} s
-wall time, {options.jobs} processes, {options.mode} simulation; provenance (versions, machine,
+Rebuilt by `{command}`: {len(outcomes)} episodes{earlier}; {ran} run in {run.elapsed:.0f} s
+wall time, {run.jobs} processes, {run.mode} simulation; provenance (versions, machine,
 date) in `run.json`.{kept}{unplotted}
 
 Each method is fitted per training group to the demonstrations of the training users; each
@@ -588,11 +562,11 @@ Per-episode rows are in `results.csv`; its `group` and `start_group` columns say
 
 Training groups:
 
-{_grouping_text(options, fits)}
+{_grouping_text(skill, run.groupings)}
 {record}
 ## Terms
 
-{terms_text(options.skill)}
+{terms_text(skill)}
 
 ## Success
 

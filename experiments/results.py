@@ -127,7 +127,12 @@ class ResultsTable:
         self._handle = self._writer = None
 
     def add(self, row: Mapping) -> dict[str, str]:
-        """Add (or replace) one row; appended to the file at once when it is open."""
+        """Add (or replace) one row; appended to the file at once when it is open.  Raises
+        ValueError for a cell that is not one of the table's columns (nothing is dropped
+        silently)."""
+        unknown = [c for c in row if c not in self.all_columns]
+        if unknown:
+            raise ValueError(f"{self.path}: {unknown} are not columns of this table")
         cells = {c: as_cell(row.get(c)) for c in self.all_columns}
         self._rows[self.key(cells)] = cells
         if self._writer is not None:

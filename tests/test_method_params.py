@@ -9,7 +9,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from experiments import episodes, rail
+from experiments import episode_row, episodes, rail
 from experiments.cli import MethodSpec, format_value, parse_method_specs, parse_value
 from experiments.data import rail as rail_data
 from mcelmap import MCElmap
@@ -185,7 +185,7 @@ def test_the_row_echoes_the_spec_params_and_group(monkeypatch):
     assert row["method"] == "mc-elmap:n_nodes=150,stretch_gain=1"
     assert json.loads(row["params"]) == {"n_nodes": 150, "stretch_gain": 1}
     assert (row["group"], row["start_group"]) == ("start", "1")
-    assert set(row) <= set(episodes.result_columns("press"))
+    assert set(row) <= set(episode_row.result_columns("press"))
     method_part = "mc-elmap_n_nodes_150_stretch_gain_1"
     assert spec.entity_path == f"press/start/config_1/{method_part}/user_3/demo_3"
 

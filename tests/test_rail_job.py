@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 from experiments import rail
 from experiments.cli import MethodSpec
 from experiments.data import rail as rail_data
-from experiments.episodes import result_columns
+from experiments.episode_row import result_columns
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
@@ -30,7 +30,7 @@ needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DAT
         (["--skill", "press", "--method", "best"], "--method: unknown"),
         (["--skill", "press", "--record", "run.txt"], "must end in .rrd"),
         (["--skill", "press", "--letter", "RShape"], "--letter needs --skill write"),
-        (["--skill", "fly"], "invalid choice"),
+        (["--skill", "fly"], "--skill: unknown skill 'fly'"),
         (["--skill", "press", "--group", "user"], "invalid choice"),
     ],
 )
@@ -287,10 +287,10 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
         _outcome(g, s if g == "start" else "all", spec, c, u, g == "start" or u == 1)
         for g in ("start", "placement") for c in (0, 1) for s in ("0",) for u in (1, 2)
     ]  # fmt: skip
-    options = SimpleNamespace(out=tmp_path, skill="press", jobs=1, mode="kinematic", record=None,
-                              groupings=("start", "placement"),
-                              argv=("--skill", "press"))  # fmt: skip
-    rail_report.write_report(options, outcomes, fits, 1.0)
+    facts = rail_report.RunFacts(command="mcelmap rail --skill press",
+                                 groupings=("start", "placement"), jobs=1, mode="kinematic",
+                                 elapsed=1.0, ran=len(outcomes))  # fmt: skip
+    rail_report.write_report(tmp_path, "press", outcomes, fits, facts)
     text = (tmp_path / "README.md").read_text()
     header = ("| method | per start pose, config 0 | per start pose, config 1 | "
               "per start pose, all | per placement, config 0 | per placement, config 1 | "

@@ -66,7 +66,7 @@ def test_tracking_a_moving_target_has_micrometre_error():
     errors = []
     for k in range(1, 501):  # 0.1 m/s along y for 1 s
         target = start + np.array([0.0, 0.1 * k * 0.002, 0.0])
-        tracker.step(target, TOOL_DOWN_XYZW)
+        tracker.step(target, TOOL_DOWN_XYZW, dt=0.002)
         errors.append(np.linalg.norm(tracker.tip_position() - target))
     assert max(errors) < 1e-5
 
@@ -76,7 +76,7 @@ def test_table_clearance_keeps_the_arm_and_tool_off_the_table(tool):
     tracker = Tracker(tool)
     assert tracker.solve_start(np.array([0.45, 0.0, 0.05]), TOOL_DOWN_XYZW).converged
     for _ in range(600):  # a target 30 cm under the table top
-        tracker.step(np.array([0.45, 0.0, -0.3]), TOOL_DOWN_XYZW)
+        tracker.step(np.array([0.45, 0.0, -0.3]), TOOL_DOWN_XYZW, dt=0.002)
     model, data = tracker.ik.model, tracker.configuration.data
     ids = [model.geom(name).id for name in tracker.ik.clearance_geoms]
     lowest = data.geom_xpos[ids, 2] - model.geom_size[ids, 0] - TABLE_TOP_Z
@@ -94,9 +94,9 @@ def test_the_qp_falls_back_to_another_solver_when_daqp_fails(monkeypatch):
     assert tracker.solve_start(start, TOOL_DOWN_XYZW).converged
     monkeypatch.setattr(envs.tracker.daqp, "solve", lambda *args: (None, None, -1, {}))
     target = start + [0.002, 0.0, 0.0]
-    tracker.step(target, TOOL_DOWN_XYZW)
+    tracker.step(target, TOOL_DOWN_XYZW, dt=0.002)
     assert tracker.fallbacks == 1
     np.testing.assert_allclose(tracker.tip_position(), target, atol=1e-5)
     tracker.fallback_solvers = []
     with pytest.raises(mink.NoSolutionFound):
-        tracker.step(target, TOOL_DOWN_XYZW)
+        tracker.step(target, TOOL_DOWN_XYZW, dt=0.002)

@@ -1,0 +1,197 @@
+"""The arm's controllers: what an action becomes at the servos.
+
+A control period is ``n`` physics steps of ``dt`` (``EpisodeConfig.ik_period`` in an
+environment; the runner's last period may be shorter).  :meth:`Controller.begin_period`
+takes the action at its start; :meth:`Controller.reference` then gives, for substep
+``i = 1..n``, the servo reference ``q_ref`` (6,) rad and its velocity ``v_ref`` (6,)
+rad/s; the task sends ``ctrl = q_ref + (kv / kp) v_ref`` to the position servos (velocity
+feed-forward).
+
+* :class:`PoseController` (action (7,): tool-tip position m, orientation quaternion xyzw,
+  the pose to reach at the period's end): one mink QP (:class:`envs.tracker.Tracker`) per
+  period gives ``v_ref``; ``q_ref`` moves linearly in joint space from the period's start,
+  exact at the solve.  It counts IK failures (the reference tip more than ``ik_tolerance``
+  from the target, or no QP solution) and joint-limit hits, and sets ``failure`` when the
+  episode cannot go on (no QP solution; reference tip more than ``follow_tolerance`` off).
+* :class:`JointController` (action (6,): joint position targets, rad): ``q_ref`` moves
+  linearly from the previous target to the new one over the period, ``v_ref`` its slope.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from envs.config import EpisodeConfig
+from envs.events import EventLog
+from envs.robot import JOINT_NAMES
+from envs.tracker import StartResult, Tracker
+
+
+@dataclass(frozen=True)
+class ArmBinding:
+    """Where the arm lives in a compiled scene: slices of qpos, qvel and ctrl, the servos'
+    velocity feed-forward gains kv / kp (6,) s, and the joint ranges (6, 2) rad."""
+
+    qpos: slice
+    qvel: slice
+    ctrl: slice
+    feed_forward: np.ndarray
+    range: np.ndarray
+
+    @classmethod
+    def of(cls, robot, model: mujoco.MjModel) -> ArmBinding:
+        """The binding of a :class:`envs.robot.UR5e` entity in ``model``."""
+        joints = [model.joint(j.full_identifier).id for j in robot.joints]
+        actuators = [model.actuator(a.full_identifier).id for a in robot.actuators]
+        slices = []
+        for indices in (model.jnt_qposadr[joints], model.jnt_dofadr[joints], actuators):
+            if not np.all(np.diff(indices) == 1):
+                raise RuntimeError("the arm's joints and actuators must be contiguous")
+            slices.append(slice(int(indices[0]), int(indices[0]) + 6))
+        servos = slices[2]
+        feed_forward = -model.actuator_biasprm[servos, 2] / model.actuator_gainprm[servos, 0]
+        return cls(*slices, feed_forward=feed_forward, range=model.jnt_range[joints].copy())
+
+
+class Controller:
+    """Base of the controllers (see the module docstring).
+
+    Attributes:
+        ik_failures, joint_limit_hits, ik_fallbacks: counts over the episode.
+        failure: why the episode cannot go on ('' while it can).
+        solved: the last :meth:`begin_period` produced a reference (False: stop before
+            stepping the physics).
+    """
+
+    #: The action's length.
+    action_size: int = 0
+
+    def __init__(self, config: EpisodeConfig) -> None:
+        self.config = config
+        self.log: EventLog = EventLog()
+        self.reset(np.zeros(6), EventLog())
+
+    def reset(self, q: np.ndarray, log: EventLog) -> None:
+        """Start an episode with the arm at ``q`` (6,) rad, logging to ``log``."""
+        self.log = log
+        self.q_from = np.array(q, dtype=float)
+        self.v_ref = np.zeros(6)
+        self.period_steps = 1
+        self.ik_failures = self.joint_limit_hits = 0
+        self.failure = ""
+        self.solved = True
+
+    def bind(self, arm: ArmBinding) -> None:
+        """The compiled scene's arm (its joint ranges), after :meth:`reset`."""
+
+    @property
+    def ik_fallbacks(self) -> int:
+        return 0
+
+    def begin_period(self, action: np.ndarray, steps: int, now: float) -> None:
+        """Take ``action`` for the next ``steps`` physics steps; ``now``: the time of the
+        period's first step, s (for the event log)."""
+        raise NotImplementedError
+
+    def reference(self, substep: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(q_ref, v_ref)`` (6,) rad, rad/s at the end of substep ``1..steps``."""
+        return self.q_from + self.v_ref * (substep * self.config.dt), self.v_ref
+
+
+class PoseController(Controller):
+    """Tool-tip pose targets through the mink tracker (see the module docstring).
+
+    Args:
+        tool_kind: the tool on the flange (the IK model's tool).
+        config: the episode's parameters (dt, tolerances, the tracker's costs).
+    """
+
+    action_size = 7
+
+    def __init__(self, tool_kind: str, config: EpisodeConfig) -> None:
+        self.tracker = Tracker(tool_kind, config.tracker)
+        self._near_limit = np.zeros(6, dtype=bool)
+        self._lower, self._upper = np.full(6, -np.inf), np.full(6, np.inf)
+        super().__init__(config)
+
+    def solve_start(self, position: np.ndarray, quat_xyzw: np.ndarray) -> StartResult:
+        """The start IK to a first pose from the home posture (see :mod:`envs.tracker`)."""
+        return self.tracker.solve_start(position, quat_xyzw)
+
+    def reset(self, q, log) -> None:
+        super().reset(q, log)
+        if not np.array_equal(self.tracker.q, q):
+            self.tracker.configuration.update(np.array(q, dtype=float))
+        self.q_from = self.tracker.q.copy()
+        self._near_limit = np.zeros(6, dtype=bool)
+
+    def bind(self, arm: ArmBinding) -> None:
+        self._lower = arm.range[:, 0] + self.config.joint_limit_margin
+        self._upper = arm.range[:, 1] - self.config.joint_limit_margin
+
+    @property
+    def ik_fallbacks(self) -> int:
+        return self.tracker.fallbacks
+
+    def begin_period(self, action, steps, now) -> None:
+        cfg, tracker = self.config, self.tracker
+        position, quat = action[:3], action[3:7]
+        self.q_from[:] = tracker.q
+        self.period_steps = steps
+        try:
+            self.v_ref = tracker.step(position, quat, dt=steps * cfg.dt)
+        except mink.NoSolutionFound as exc:
+            self.ik_failures += 1
+            self.failure = f"ik: no QP solution ({exc})"
+            self.solved = False
+            return
+        self._check_limits(now)
+        ref_error = tracker.tip_position() - position
+        ref_err2 = float(ref_error @ ref_error)
+        if ref_err2 > cfg.ik_tolerance**2:
+            self.ik_failures += 1
+            if ref_err2 > cfg.follow_tolerance**2:
+                self.failure = (
+                    f"ik: cannot follow (reference tip {np.sqrt(ref_err2) * 1e3:.1f} mm "
+                    f"from the target at t = {now + (steps - 1) * cfg.dt:.3f} s)"
+                )
+                self.log.add(now, "ik_cannot_follow", (), np.sqrt(ref_err2))
+
+    def _check_limits(self, now: float) -> None:
+        q = self.tracker.q
+        near = (q < self._lower) | (q > self._upper)
+        if near.any() or self._near_limit.any():
+            for j in np.flatnonzero(near & ~self._near_limit):
+                self.joint_limit_hits += 1
+                self.log.add(now, "joint_limit", (JOINT_NAMES[j],), float(q[j]))
+            self._near_limit = near
+
+
+class JointController(Controller):
+    """Joint position targets (6,) rad, reached linearly over the period."""
+
+    action_size = 6
+
+    def begin_period(self, action, steps, now) -> None:
+        target = np.asarray(action, dtype=float)[:6]
+        self.q_from = self._target
+        self.period_steps = steps
+        self.v_ref = (target - self.q_from) / (steps * self.config.dt)
+        self._target = target.copy()
+
+    def reset(self, q, log) -> None:
+        super().reset(q, log)
+        self._target = self.q_from.copy()
+
+
+def make_controller(control: str, tool_kind: str, config: EpisodeConfig) -> Controller:
+    """``"pose"`` (:class:`PoseController`) or ``"joint"`` (:class:`JointController`)."""
+    if control == "pose":
+        return PoseController(tool_kind, config)
+    if control == "joint":
+        return JointController(config)
+    raise ValueError(f"control must be 'pose' or 'joint', got {control!r}")
