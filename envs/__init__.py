@@ -27,9 +27,16 @@ config=None, recorder=None) -> EpisodeResult``
     inputs give the same result, bit for bit; there is no seed.  A failed episode is
     reported in the result (``reason``), never raised; only arguments that are wrong
     whatever the path (skill, mode, object pose, demonstration times) raise ValueError.
-``run_task(task, trajectory, *, mode, config, recorder) -> EpisodeResult``
-    The same for any composed scene (a :class:`envs.tasks.RailTask`) and an
-    :class:`envs.trajectory.Trajectory` (:func:`envs.trajectory.time_parametrize`).
+``run_task(task, trajectory, *, mode, recorder) -> EpisodeResult``
+    The same for any composed scene (a :class:`envs.tasks.RailTask`, whose ``config`` gives
+    the clocks) and an :class:`envs.trajectory.Trajectory`
+    (:func:`envs.trajectory.time_parametrize`), followed by a :class:`PathFollower`.
+``make(skill, placement=0, obj_pose=None, seed=None, *, control="pose", ...)``
+    The scene as a ``dm_control.composer.Environment`` any agent can drive: pose or joint
+    actions, observations, the skill's reward (:mod:`envs.environment`); ``envs.gym.make``
+    gives a Gymnasium ``Env`` of it.
+``get_skill(name) -> Skill``, ``skill_names()``, ``register(skill)``
+    The skills (:mod:`envs.skill`; the built-in ones in :mod:`envs.skills`, one module each).
 ``EpisodeResult``
     ``success`` (completed, task success, no unwanted contact), ``reason`` ('' or
     "path: ...", "start: ...", "ik: ...", "unstable: ...", "error: ..."),
@@ -41,7 +48,7 @@ config=None, recorder=None) -> EpisodeResult``
     ``joint_limit_hits``, ``physics_warnings``, ``start`` (the start IK:
     ``converged``, ``q``, errors, ``reason``), ``steps``, ``sim_time``, ``wall_time``,
     ``timing`` (per-step IK, physics, monitors s), ``series`` and ``geometry``.
-Task summaries (:mod:`envs.tasks`), each with ``success``:
+Task summaries (:mod:`envs.skills`), each with ``success``:
     press ``PressSummary``: ``buttons`` (per cap: ``onset_times``, ``release_times``,
     ``n_presses``, ``peak_travel`` m, ``peak_force`` N), ``n_presses``,
     ``peak_travel``, ``peak_force``, ``in_order``; every RAIL pressing demonstration
@@ -69,16 +76,21 @@ Task summaries (:mod:`envs.tasks`), each with ``success``:
     simulated time and hands each frame (height, width, 3) uint8 to ``on_frame(time,
     pixels)``; ``camera_eye(SCENE_CAMERA)`` is its camera's position and look-at point
     (:mod:`envs.render`).
-``make_task(skill, obj_pose) / compile_task(task) -> (MjModel, MjData)``
+``make_task(skill, obj_pose, config=None, control="pose") / compile_task(task) -> (MjModel,
+MjData)``
     The scenes themselves (:mod:`envs.tasks`, entities in :mod:`envs.props`,
-    :mod:`envs.robot`, :mod:`envs.tools`).
+    :mod:`envs.robot`, :mod:`envs.tools`), compiled with the arm at home.
 
 Modules: :mod:`envs.robot` (UR5e entity, DH kinematics), :mod:`envs.tools` (presser,
 pen), :mod:`envs.props` (table, button panel, block, target, whiteboard; the design log
-of every placement and parameter, measured on the data), :mod:`envs.tasks` (scenes and
-scores), :mod:`envs.tracker` (mink IK and the start), :mod:`envs.trajectory` (time
+of every placement and parameter, measured on the data), :mod:`envs.tasks` (the scene's
+composition and hooks), :mod:`envs.skill` (what a skill is, the registry),
+:mod:`envs.skills` (one module per skill: scene, monitor, summary), :mod:`envs.config` (the
+episode's clocks and tolerances), :mod:`envs.control` (pose and joint controllers),
+:mod:`envs.tracker` (mink IK and the start), :mod:`envs.trajectory` (time
 parametrisation), :mod:`envs.events` (event log, contact classes), :mod:`envs.episode`
-(the loop), :mod:`envs.geometry` (scene description), :mod:`envs.render` (offscreen
+(the runner), :mod:`envs.environment` (composer environments), :mod:`envs.gym`
+(Gymnasium), :mod:`envs.geometry` (scene description), :mod:`envs.render` (offscreen
 frames).
 """
 

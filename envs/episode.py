@@ -301,15 +301,7 @@ def run_episode(
             reason=f"path: must be an (M, 3) array of tip positions, got shape {np.shape(path)}",
         )
     try:
-        trajectory = time_parametrize(
-            path,
-            demo_times,
-            quats=orientations,
-            dt=cfg.dt,
-            ramp_in=cfg.ramp_in,
-            ramp_out=cfg.ramp_out,
-            hold=cfg.hold,
-        )
+        trajectory = time_parametrize(path, demo_times, cfg, quats=orientations)
     except ValueError as exc:
         return EpisodeResult(skill=skill, mode=mode, reason=f"path: {exc}")
     task = make_task(skill, obj_pose, config=cfg)

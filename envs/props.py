@@ -93,15 +93,17 @@ def check_pose(obj: np.ndarray) -> np.ndarray:
 class Table(composer.Arena):
     """The arena: a table (top at TABLE_TOP_Z) and the robot's mounting plate.
 
-    Physics options: ``timestep`` (s), implicitfast integrator (the servo damping and the
-    springs are integrated implicitly), elliptic friction cones, no noslip iterations
-    (the composer default of 5 costs time and nothing here slips), gravity -9.81 z.
+    Physics options: ``timestep`` (s; an episode's is ``EpisodeConfig.dt``, None keeps
+    MuJoCo's default, for a model that is never stepped), implicitfast integrator (the servo
+    damping and the springs are integrated implicitly), elliptic friction cones, no noslip
+    iterations (the composer default of 5 costs time and nothing here slips), gravity -9.81 z.
     """
 
-    def _build(self, name: str = "table", timestep: float = 0.002) -> None:
+    def _build(self, name: str = "table", timestep: float | None = None) -> None:
         super()._build(name=name)
         root = self._mjcf_root
-        root.option.timestep = timestep
+        if timestep is not None:
+            root.option.timestep = timestep
         root.option.integrator = "implicitfast"
         root.option.cone = "elliptic"
         root.option.noslip_iterations = 0

@@ -32,6 +32,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, Slerp
 
+from envs.config import EpisodeConfig
+
 
 @dataclass
 class Trajectory:
@@ -124,11 +126,8 @@ def resample_quaternions(quats: np.ndarray, num_nodes: int) -> np.ndarray:
 def time_parametrize(
     path: np.ndarray,
     demo_times: np.ndarray | Sequence[np.ndarray],
+    config: EpisodeConfig,
     quats: np.ndarray | None = None,
-    dt: float = 0.002,
-    ramp_in: float = 0.5,
-    ramp_out: float = 0.3,
-    hold: float = 0.5,
 ) -> Trajectory:
     """Trajectory through a path with the demonstrations' duration and speed profile.
 
@@ -136,14 +135,14 @@ def time_parametrize(
         path: nodes (M, d), m.
         demo_times: sample times (T,) s of the demonstration(s) the path came from,
             or a list of such arrays.
+        config: the sample period ``dt`` (the control period), the velocity ramps
+            ``ramp_in`` / ``ramp_out`` and the end ``hold``, s.
         quats: optional orientations (M, 4) xyzw aligned with the nodes.
-        dt: output sample period, s (the control period).
-        ramp_in, ramp_out: lengths of the velocity ramps, s.
-        hold: hold at the end, s.
 
     Returns:
         The sampled :class:`Trajectory`.
     """
+    dt, ramp_in, ramp_out, hold = config.dt, config.ramp_in, config.ramp_out, config.hold
     path = np.asarray(path, dtype=float)
     if path.ndim != 2 or path.shape[0] < 2 or not np.isfinite(path).all():
         raise ValueError(f"path must be a finite (M, d) array with M >= 2, got shape {path.shape}")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from pathlib import Path
 
 import matplotlib
 
@@ -157,7 +158,10 @@ def run_letter(options) -> int:
                 recorder.log_episode(recording)
     rows = [table.get(key) for key in keys]
     outcomes = [load_outcome(table.get(key), plot_data_path(options.out, key)) for key in keys]
-    write_letter_report(options, rows, outcomes, demos)
+    write_letter_report(options.out, options.letter, command_line("rail", options.argv), rows,
+                        outcomes, demos)  # fmt: skip
+    write_run_info(options.out, "rail", options.argv, letter=options.letter,
+                   methods=[r["method"] for r in rows])  # fmt: skip
     for row in rows:
         print(
             f"{row['method']:<10} success {row['success']:<5} pen on "
@@ -174,8 +178,11 @@ def _number(cell: str) -> float:
     return float(cell) if cell not in ("", None) else float("nan")
 
 
-def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome], demos) -> None:
-    out = options.out
+def write_letter_report(
+    out: Path, letter: str, command: str, rows: list[dict], outcomes: list[EpisodeOutcome], demos
+) -> None:
+    """README.md and ink.png of ``out``: the ink of every method (``rows``, their ``outcomes``)
+    against the LASA ``letter``'s demonstrations ``demos``; ``command`` rebuilt it."""
 
     fig, axes = plt.subplots(1, len(outcomes), figsize=(5 * len(outcomes), 5), squeeze=False)
     for ax, outcome, row in zip(axes[0], outcomes, rows, strict=True):
@@ -191,7 +198,7 @@ def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome
         ax.set_xlabel("-y (mm)")
         ax.set_ylabel("x (mm)")
         ax.legend(fontsize=8)
-    fig.suptitle(f"LASA {options.letter} written on the board (demonstrations in grey)")
+    fig.suptitle(f"LASA {letter} written on the board (demonstrations in grey)")
     fig.tight_layout()
     fig.savefig(out / "ink.png", dpi=110)
     plt.close(fig)
@@ -205,12 +212,9 @@ def write_letter_report(options, rows: list[dict], outcomes: list[EpisodeOutcome
                  f"{_number(r['ink_jerk']):.3g}", f"{1e3 * _number(r['tracking_rms']):.2f}",
                  "; ".join(t for t in (r["reason"], r["invalid_reason"]) if t)]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
-    command = command_line("rail", options.argv)
-    write_run_info(out, "rail", options.argv, letter=options.letter,
-                   methods=[r["method"] for r in rows])  # fmt: skip
     write_text_atomically(
         out / "README.md",
-        f"# {options.letter} on the whiteboard\n\nRebuilt by `{command}`. The LASA "
+        f"# {letter} on the whiteboard\n\nRebuilt by `{command}`. The LASA "
         f"demonstrations are scaled to {100 * LETTER_SIZE:.0f} cm and laid on the board; each "
         f"method's path is drawn with the spring-loaded pen on the simulated UR5e in "
         f"{LETTER_DURATION:.0f} s, and its ink trace is scored against the demonstrations (mm, "

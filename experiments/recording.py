@@ -128,12 +128,19 @@ MAX_EPISODE_TABS = 8
 """The default blueprint has a tab for each of the first this many episodes (a tab costs
 about 50 kB of the file); the "compare" tab lists every episode."""
 
-SIGNAL_VIEWS = (
-    ("tip_error_m", "tip error (m)"),
-    ("button_travel_m", "button travel (m)"),
-    ("contact_force_n", "contact force (N)"),
-)
-"""Signals that get a time-series view of their own; any other signal goes to "other signals"."""
+SIGNAL_UNITS = {"m": "m", "n": "N", "rad": "rad", "s": "s"}
+"""A signal's name ends in its unit (``_m``, ``_n`` ...): the unit shown in its view's title."""
+
+DEFAULT_SIGNALS = ("tip_error_m", "contact_force_n")
+"""The signals every episode has (the skill's own signals come with its recording)."""
+
+
+def signal_title(name: str) -> str:
+    """A signal's view title from its name: ``"button_travel_m"`` -> ``"button travel (m)"``."""
+    stem, _, unit = name.rpartition("_")
+    if unit not in SIGNAL_UNITS:
+        return name.replace("_", " ")
+    return f"{stem.replace('_', ' ')} ({SIGNAL_UNITS[unit]})"
 
 TIP_LABELS = ("tip", "target")
 """The instances of the ``tip`` entity: the actual tool tip, the commanded one."""
@@ -999,7 +1006,7 @@ class EpisodeLayout:
     (``signals/<part>``), whether it has a video, and the 3D view's initial eye (2, 3) m."""
 
     path: str
-    signals: tuple[str, ...] = tuple(name for name, _ in SIGNAL_VIEWS)
+    signals: tuple[str, ...] = DEFAULT_SIGNALS
     video: bool = False
     eye: np.ndarray | None = None
 
@@ -1014,24 +1021,11 @@ def _episode_layout(layout: EpisodeLayout) -> rrb.Container:
     """One episode: the 3D scene (and the video) left; the time series and events right."""
     path = layout.path
     signals = f"{path}/signals"
-    named = [(name, title) for name, title in SIGNAL_VIEWS if name in layout.signals]
-    others = [name for name in layout.signals if name not in dict(SIGNAL_VIEWS)]
     plots = [
         rrb.TimeSeriesView(origin=f"{path}/joints", name="joint angles (rad)"),
         *(
-            rrb.TimeSeriesView(origin=signals, contents=f"$origin/{name}", name=title)
-            for name, title in named
-        ),
-        *(
-            [
-                rrb.TimeSeriesView(
-                    origin=signals,
-                    contents=[f"+ $origin/{name}" for name in others],
-                    name="other signals",
-                )
-            ]
-            if others
-            else []
+            rrb.TimeSeriesView(origin=signals, contents=f"$origin/{name}", name=signal_title(name))
+            for name in layout.signals
         ),
         rrb.TextLogView(origin=f"{path}/events", name="events"),
     ]
@@ -1059,7 +1053,7 @@ def _episode_layout(layout: EpisodeLayout) -> rrb.Container:
 
 
 def _comparison_layout(layouts: Sequence[EpisodeLayout]) -> rrb.Container:
-    """All episodes together: their paths in one 3D view, each named signal in one plot."""
+    """All episodes together: their paths in one 3D view, each signal in one plot."""
     overlays = [
         f"+ {layout.path}/{entity}"
         for layout in layouts
@@ -1070,10 +1064,9 @@ def _comparison_layout(layouts: Sequence[EpisodeLayout]) -> rrb.Container:
             contents=[
                 f"+ {layout.path}/signals/{name}" for layout in layouts if name in layout.signals
             ],
-            name=title,
+            name=signal_title(name),
         )
-        for name, title in SIGNAL_VIEWS
-        if any(name in layout.signals for layout in layouts)
+        for name in dict.fromkeys(name for layout in layouts for name in layout.signals)
     ]
     return rrb.Grid(
         rrb.Spatial3DView(contents=overlays, name="paths, all episodes"), *plots, name="compare"
@@ -1087,11 +1080,11 @@ def default_blueprint(episodes: Sequence[str | EpisodeLayout]) -> rrb.Blueprint:
     scene (robot links and props, demonstrations, reproduction, tip trace, tip, target and
     event markers), seen from the episode's ``eye`` when it has one, its video below it if
     it has one, and on the right the time series of
-    the joint angles, of each signal of :data:`SIGNAL_VIEWS` it has (tip error, button travel,
-    contact force) and of its other signals, and the log of its events. With several
-    episodes, a last "compare" tab overlays every episode's paths and plots each named signal
-    of every episode on one axis. ``episodes`` are paths or :class:`EpisodeLayout` (a bare
-    path has the :data:`SIGNAL_VIEWS` signals, no video and Rerun's own camera).
+    the joint angles and of each of its signals (one view each, titled by
+    :func:`signal_title`), and the log of its events. With several episodes, a last "compare"
+    tab overlays every episode's paths and plots each signal of every episode on one axis.
+    ``episodes`` are paths or :class:`EpisodeLayout` (a bare path has the
+    :data:`DEFAULT_SIGNALS`, no video and Rerun's own camera).
     """
     layouts = [_as_layout(episode) for episode in episodes]
     if not layouts:

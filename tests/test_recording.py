@@ -28,6 +28,7 @@ from experiments.recording import (
     entity_part,
     hold_steps,
     line_steps,
+    signal_title,
     simplify_path,
 )
 
@@ -424,7 +425,7 @@ def test_blueprint_is_in_the_file(recording):
         assert {episode.path, f"{episode.path}/joints", f"{episode.path}/events"} <= origins
     names = set(_blueprint_values(path, "ViewBlueprint:display_name"))
     assert {"scene", "joint angles (rad)", "tip error (m)", "button travel (m)",
-            "contact force (N)", "other signals", "events"} <= names  # fmt: skip
+            "contact force (N)", "events"} <= names  # fmt: skip
     # the 3D scene opens on the episode's eye
     positions = _blueprint_values(path, "EyeControls3D:position")
     np.testing.assert_allclose(positions[0], episodes[0].eye[0], atol=1e-6)
@@ -626,3 +627,10 @@ def test_logging_cost_of_a_long_episode(tmp_path, record_property):
     log.info("S=5000, B=14: log_episode %.3f s, with close %.3f s", logged, total)
     assert temporal_rows(read_chunks(tmp_path / "long.rrd"))[f"/{PATHS[0]}/tip"] >= 2
     assert total < 5.0
+
+
+def test_a_signal_view_is_titled_by_its_name_and_unit():
+    assert signal_title("button_travel_m") == "button travel (m)"
+    assert signal_title("contact_force_n") == "contact force (N)"
+    assert signal_title("tip_height_m") == "tip height (m)"
+    assert signal_title("progress") == "progress"

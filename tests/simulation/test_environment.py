@@ -79,7 +79,7 @@ def test_an_unreachable_pose_ends_the_episode_with_the_reason():
 def test_the_path_follower_presses_both_buttons_as_an_agent_in_the_environment(demo):
     demo = demo("PRESSING", 1, 0)
     config = envs.EpisodeConfig()
-    trajectory = time_parametrize(demo.pos[::10], demo.time, dt=config.dt)
+    trajectory = time_parametrize(demo.pos[::10], demo.time, config)
     env = envs.make("press", obj_pose=demo.obj, time_limit=trajectory.t[-1] + config.settle)
     follower = PathFollower(trajectory, config.ik_period)
     assert follower.start(env.task).converged  # the task now starts at the path's start

@@ -142,7 +142,7 @@ def test_an_unstable_simulation_ends_the_episode_with_a_reason():
     # A cap spring far too stiff for the 2 ms step blows up while the arm settles.
     stiff = PressTask(BUTTON_POSE, params=ButtonParams(stiffness=1e8, damping=0.0))
     path = _vertical(stiff.panel.cap_tops[1], 0.005)
-    trajectory = time_parametrize(path, np.linspace(0, 1.5, 20))
+    trajectory = time_parametrize(path, np.linspace(0, 1.5, 20), EpisodeConfig())
     result = run_task(stiff, trajectory)
     assert result.reason.startswith("unstable:") and result.physics_warnings >= 1
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from envs.config import EpisodeConfig
 from envs.trajectory import node_times, resample_quaternions, slerp_quaternions, time_parametrize
 
 
@@ -12,7 +13,9 @@ def _line(m=50):
 
 
 def test_duration_ramps_and_hold():
-    traj = time_parametrize(_line(), np.linspace(0, 4, 1000), ramp_in=0.5, ramp_out=0.3, hold=0.5)
+    traj = time_parametrize(
+        _line(), np.linspace(0, 4, 1000), EpisodeConfig(ramp_in=0.5, ramp_out=0.3, hold=0.5)
+    )
     assert traj.motion_end == pytest.approx(4 + 0.4)
     assert traj.duration == pytest.approx(4.9, abs=traj.dt)
     np.testing.assert_allclose(traj.pos[0], _line()[0], atol=1e-12)
@@ -31,7 +34,7 @@ def test_duration_ramps_and_hold():
 def test_speed_profile_comes_from_demo_times():
     # Demo times that dwell: first half of the samples take 3 s, second half 1 s.
     times = np.r_[np.linspace(0, 3, 500, endpoint=False), np.linspace(3, 4, 500)]
-    traj = time_parametrize(_line(1000), times, ramp_in=0.0, ramp_out=0.0, hold=0.0)
+    traj = time_parametrize(_line(1000), times, EpisodeConfig(ramp_in=0.0, ramp_out=0.0, hold=0.0))
     half = np.argmin(np.abs(traj.t - 3.0))
     assert traj.pos[half, 0] == pytest.approx(0.15, abs=2e-3)
 
@@ -43,13 +46,13 @@ def test_node_times_average_several_demos():
 
 def test_bad_inputs_are_rejected_with_reasons():
     with pytest.raises(ValueError, match="path must be"):
-        time_parametrize(np.zeros(5), np.linspace(0, 1, 5))
+        time_parametrize(np.zeros(5), np.linspace(0, 1, 5), EpisodeConfig())
     with pytest.raises(ValueError, match="strictly increasing"):
-        time_parametrize(_line(), np.zeros(10))
+        time_parametrize(_line(), np.zeros(10), EpisodeConfig())
     with pytest.raises(ValueError, match="quats must be"):
-        time_parametrize(_line(), np.linspace(0, 1, 5), quats=np.zeros((3, 4)))
+        time_parametrize(_line(), np.linspace(0, 1, 5), EpisodeConfig(), quats=np.zeros((3, 4)))
     with pytest.raises(ValueError, match="must be >= 0 and fit"):
-        time_parametrize(_line(), np.linspace(0, 0.5, 5), ramp_in=0.5, ramp_out=0.3)
+        time_parametrize(_line(), np.linspace(0, 0.5, 5), EpisodeConfig(ramp_in=0.5, ramp_out=0.3))
 
 
 def test_slerp_and_quaternions_follow_nodes():
@@ -59,7 +62,7 @@ def test_slerp_and_quaternions_follow_nodes():
     np.testing.assert_allclose(Rotation.from_quat(q[0]).as_euler("xyz", degrees=True)[2], 45)
     np.testing.assert_allclose(Rotation.from_quat(q[1]).as_euler("xyz", degrees=True)[2], 90)
     quats = Rotation.from_euler("z", np.linspace(0, 60, 50)[:, None], degrees=True).as_quat()
-    traj = time_parametrize(_line(), np.linspace(0, 2, 100), quats=quats)
+    traj = time_parametrize(_line(), np.linspace(0, 2, 100), EpisodeConfig(), quats=quats)
     ang = Rotation.from_quat(traj.quat[[0, -1]]).as_euler("xyz", degrees=True)[:, 2]
     np.testing.assert_allclose(ang, [0, 60], atol=1e-6)
 
