@@ -18,6 +18,7 @@ COMMANDS = {
              "summary)"),
     "lasa": ("experiments.lasa", "the paper's LASA experiment, the MCCB check, the report"),
     "bench": ("experiments.bench.__main__", "speed benchmarks (fit, sim)"),
+    "sweep": ("experiments.sweep", "a grid of RAIL runs from a TOML file, locally or on Ray"),
     "rebuild": ("experiments.rebuild", "rerun every full run into reports/"),
     "quickstart": ("experiments.quickstart", "one LASA shape, the three faces of MC-Elmap"),
 }  # fmt: skip

@@ -27,7 +27,7 @@ import numpy as np
 import envs
 from envs.trajectory import resample_quaternions
 from experiments.episode_row import EpisodeRow
-from experiments.executor import run_tasks
+from experiments.executor import Executor
 from experiments.recording import EpisodeRecording, SceneGeom, VideoFile
 from experiments.results import ResultsTable
 
@@ -246,13 +246,13 @@ def run_episodes(
     keys: Sequence[tuple[str, ...]],
     table: ResultsTable,
     out: Path,
-    jobs: int,
+    executor: Executor,
     desc: str,
     on_outcome: Callable[[EpisodeOutcome], None] = lambda outcome: None,
     row_of: Callable[[EpisodeOutcome], dict] = lambda outcome: outcome.row,
     crash_of: Callable[[EpisodeSpec, str], dict] = lambda spec, reason: crash_row(spec, reason),
 ) -> None:
-    """Run ``specs`` (their results keys ``keys``) on ``jobs`` workers into ``table``: each
+    """Run ``specs`` (their results keys ``keys``) with ``executor`` into ``table``: each
     finished episode's ``row_of`` row is appended at once and its plot data kept under ``out``,
     then ``on_outcome`` sees it; a crashed one's row is ``crash_of``. Raises
     :class:`experiments.executor.Interrupted` on Ctrl-C or SIGTERM, every finished row kept."""
@@ -267,7 +267,7 @@ def run_episodes(
         table.add(crash_of(specs[index], reason))
 
     with table:
-        run_tasks(run_spec, list(specs), jobs, finished, crashed, desc=desc)
+        executor(run_spec, list(specs), finished, crashed, desc)
 
 
 def _subsample(times: np.ndarray) -> np.ndarray:

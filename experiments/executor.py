@@ -276,3 +276,20 @@ def run_tasks(
         os.close(wake_write)
     if stop.signal_name is not None:
         raise Interrupted(stop.signal_name, dispatcher.finished, len(tasks))
+
+
+#: What runs a job's tasks: ``executor(function, tasks, on_result, on_crash, desc)``, the
+#: contract of :func:`run_tasks` without its worker count (:func:`local_executor`,
+#: :func:`experiments.ray_executor.ray_executor`).
+Executor = Callable[[Callable, Sequence, Callable[[int, object], None],
+                     Callable[[int, str], None], str], None]  # fmt: skip
+
+
+def local_executor(jobs: int) -> Executor:
+    """The process pool of this machine with ``jobs`` workers (:func:`run_tasks`)."""
+
+    def execute(function, tasks, on_result, on_crash, desc) -> None:
+        run_tasks(function, tasks, jobs, on_result, on_crash, desc=desc)
+
+    return execute
+

@@ -42,7 +42,7 @@ from experiments.episodes import (  # noqa: E402
     plot_data_path,
     run_episodes,
 )
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted  # noqa: E402
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, local_executor  # noqa: E402
 from experiments.files import write_text_atomically  # noqa: E402
 from experiments.outputs import free_path  # noqa: E402
 from experiments.provenance import command_line, write_run_info  # noqa: E402
@@ -138,8 +138,8 @@ def run_letter(options) -> int:
 
     try:
         run_episodes([specs[i] for i in todo], [keys[i] for i in todo], table, options.out,
-                     options.jobs, f"{options.letter} on the board", on_outcome=kept,
-                     row_of=scored,
+                     local_executor(options.jobs), f"{options.letter} on the board",
+                     on_outcome=kept, row_of=scored,
                      crash_of=lambda spec, reason: {**crash_row(spec, reason),
                                                     "letter": options.letter})  # fmt: skip
     except Interrupted as stop:

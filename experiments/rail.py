@@ -82,7 +82,7 @@ from experiments.episodes import (
     plot_data_path,
     run_episodes,
 )
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, local_executor
 from experiments.outputs import (
     OutputError,
     check_output_dir,
@@ -102,6 +102,9 @@ N_NODES = 100
 SMOKE_EPISODES = 2
 #: The training groupings (``--group``), in report order.
 GROUPINGS = ("start", "placement")
+#: The simulation modes (``--mode``) and tool orientations (``--orientation``).
+MODES = ("dynamic", "kinematic")
+ORIENTATIONS = ("down", "demo")
 #: The ``start_group`` of a model fitted over every start pose.
 ALL_STARTS = "all"
 
@@ -306,7 +309,8 @@ def run_job(options: JobOptions) -> int:
     started = time.perf_counter()
     try:
         run_episodes([specs[i] for i in todo], [keys[i] for i in todo], table, options.out,
-                     options.jobs, f"{options.skill} episodes", on_outcome=finished)  # fmt: skip
+                     local_executor(options.jobs), f"{options.skill} episodes",
+                     on_outcome=finished)  # fmt: skip
     except Interrupted as stop:
         table.save(result_order)
         print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "
@@ -460,11 +464,11 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"the first training group only, {SMOKE_EPISODES} of its demonstrations, short "
         "(for CI)",
     )
-    parser.add_argument("--mode", default="dynamic", choices=("dynamic", "kinematic"),
+    parser.add_argument("--mode", default="dynamic", choices=MODES,
                         help="dynamic: position servos and contact physics move the arm and "
                         "the props; kinematic: the arm is placed on the IK solution, props do "
                         "not move (fast tracking checks)")  # fmt: skip
-    parser.add_argument("--orientation", default="down", choices=("down", "demo"),
+    parser.add_argument("--orientation", default="down", choices=ORIENTATIONS,
                         help="tool orientation: straight down, or the demonstration's "
                         "(slerp of its raw end-effector quaternions)")  # fmt: skip
     parser.add_argument("--letter", help="with --skill write: a LASA shape drawn on the board")
