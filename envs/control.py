@@ -119,7 +119,9 @@ class PoseController(Controller):
         super().__init__(config)
 
     def solve_start(self, position: np.ndarray, quat_xyzw: np.ndarray) -> StartResult:
-        """The start IK to a first pose from the home posture (see :mod:`envs.tracker`)."""
+        """The start IK to a first pose from the home posture (see :mod:`envs.tracker`); an
+        episode's count of fallback solves starts here."""
+        self.tracker.fallbacks = 0
         return self.tracker.solve_start(position, quat_xyzw)
 
     def reset(self, q, log) -> None:

@@ -39,12 +39,12 @@ from __future__ import annotations
 
 import logging
 import time as _time
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from dm_control import mjcf
 
 from envs.config import EpisodeConfig
 from envs.events import Event
@@ -304,8 +304,26 @@ def run_episode(
         trajectory = time_parametrize(path, demo_times, cfg, quats=orientations)
     except ValueError as exc:
         return EpisodeResult(skill=skill, mode=mode, reason=f"path: {exc}")
-    task = make_task(skill, obj_pose, config=cfg)
-    return run_task(task, trajectory, mode=mode, recorder=recorder)
+    return run_task(_scene(skill, obj_pose, cfg), trajectory, mode=mode, recorder=recorder)
+
+
+#: The scenes :func:`run_episode` built, newest last, by (skill, object pose bytes, config).
+#: Composing a scene and compiling it and its tracker's IK model costs about 0.1 s, a
+#: quarter of a press episode; a scene is reused whole, as the task's ``initialize_episode``
+#: and the start IK reset every state an episode has (checked bit for bit against fresh
+#: scenes by tests/simulation/test_episode.py).
+_SCENES: OrderedDict[tuple, RailTask] = OrderedDict()
+#: How many scenes are kept (a RAIL run uses one per skill and placement).
+SCENE_CACHE_SIZE = 8
+
+
+def _scene(skill: str, obj_pose: np.ndarray, config: EpisodeConfig) -> RailTask:
+    key = (skill, np.asarray(obj_pose, dtype=float).tobytes(), config)
+    task = _SCENES.pop(key, None) or make_task(skill, obj_pose, config=config)
+    _SCENES[key] = task
+    while len(_SCENES) > SCENE_CACHE_SIZE:
+        _SCENES.popitem(last=False)
+    return task
 
 
 def run_task(
@@ -343,7 +361,7 @@ def _run(
     recorder: StepCallback | None,
     result: EpisodeResult,
 ) -> None:
-    physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+    physics = task.physics
     if abs(physics.model.opt.timestep - task.config.dt) > 1e-12:
         raise ValueError(
             f"scene timestep {physics.model.opt.timestep} s differs from dt {task.config.dt} s"

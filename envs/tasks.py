@@ -130,6 +130,7 @@ class RailTask(composer.Task):
         self.mode = "dynamic"
         self.series_steps = 0
         self.state: EpisodeState | None = None
+        self._physics: mjcf.Physics | None = None
         self._observables = self._make_observables()
 
     # ------------------------------------------------------------------ composition
@@ -140,6 +141,13 @@ class RailTask(composer.Task):
     @property
     def root_entity(self) -> Table:
         return self._arena
+
+    @property
+    def physics(self) -> mjcf.Physics:
+        """The scene compiled, once (the runner's; an environment compiles its own)."""
+        if self._physics is None:
+            self._physics = mjcf.Physics.from_mjcf_model(self._arena.mjcf_model)
+        return self._physics
 
     def target_geoms(self) -> list:
         """Geoms the tool is meant to touch (none by default)."""

@@ -5,6 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
+from envs import episode
 from envs.episode import EpisodeConfig, run_episode, run_task
 from envs.props import ButtonParams
 from envs.skills.press import PressTask
@@ -257,3 +258,32 @@ def test_every_rail_demonstration_is_tracked_within_2_mm_and_succeeds(user_demos
                 failed.add((user, index))
                 assert [b.n_presses for b in result.task.buttons] == [1, 0]
     assert failed == (SHALLOW_SECOND_PRESSES if skill == "PRESSING" else set())
+
+
+def _fingerprint(result) -> tuple:
+    series = result.series
+    return (result.success, result.reason, result.tracking_rms, result.tracking_max,
+            result.steps, result.ik_fallbacks, result.unwanted_contacts,
+            [(e.time, e.kind, e.bodies, e.magnitude) for e in result.events],
+            series.q.tobytes(), series.tip.tobytes(), series.body_pos.tobytes(),
+            {k: v.tobytes() for k, v in series.task.items()})  # fmt: skip
+
+
+def test_a_reused_scene_gives_a_fresh_scenes_result_bit_for_bit(demo):
+    """run_episode keeps the scenes it built (episode._SCENES): an episode after others in
+    the same scene, a failed one among them, equals the episode in a fresh scene."""
+    press = demo("PRESSING", 1, 0)
+    other = demo("PRESSING", 1, 2)  # the same placement, another start pose
+
+    def run(d, **kwargs):
+        return run_episode("press", d.pos[::10], press.obj, demo_times=d.time, **kwargs)
+
+    episode._SCENES.clear()
+    fresh = _fingerprint(run(press))
+    run(other)
+    run(other, mode="kinematic")
+    unreachable = run_episode("press", press.pos[::10] + [0.8, 0, 0], press.obj,
+                              demo_times=press.time)  # fmt: skip
+    assert unreachable.reason.startswith(("start:", "ik:"))
+    assert len(episode._SCENES) == 1  # all of them in the one scene
+    assert _fingerprint(run(press)) == fresh
