@@ -7,9 +7,10 @@ steps, see :mod:`envs.episode`) it solves one mink QP for the joint displacement
 moves the tool tip to the target pose and integrates it into the reference configuration
 ``q_ref``; ``v_ref = dq / dt`` is the velocity feed-forward handed to the servos.
 
-QP (mink 1.3.0; solver daqp, called directly on the problem ``mink.build_ik`` assembles;
-if daqp finds no solution, ``mink.solve_ik`` with quadprog, then clarabel, whichever
-qpsolvers has installed):
+QP (mink 1.3.0): the problem ``mink.build_ik`` builds, assembled in place by
+:class:`TrackerQP` (numpy and the MuJoCo API on the IK model's data, mink's own kernels for
+the frame task; the same arrays, see there) and solved by daqp; if daqp finds no solution,
+``mink.solve_ik`` with quadprog, then clarabel, whichever qpsolvers has installed:
 
 * FrameTask on the tool tip site: position cost 1 (per m), orientation cost
   (0.3, 0.3, 0.03) (per rad, tip frame).  The tools are round, so the rotation about
@@ -55,6 +56,7 @@ import mujoco
 import numpy as np
 import qpsolvers
 from dm_control import mjcf
+from mink.tasks import frame_task as _mink_frame_task
 from qpsolvers.warnings import SparseConversionWarning
 
 from envs.props import TABLE_TOP_Z, Table
@@ -63,6 +65,17 @@ from envs.tools import Tool
 
 #: QP solvers tried, in order, when daqp finds no solution (those qpsolvers has installed).
 FALLBACK_SOLVERS = ("quadprog", "clarabel")
+
+#: Gain of the configuration limit: a step closes at most 95% of the gap to a joint limit.
+CONFIGURATION_LIMIT_GAIN = 0.95
+
+#: ``mink.build_ik``'s own Levenberg-Marquardt damping (its default), on the whole diagonal.
+BUILD_IK_DAMPING = 1e-12
+
+#: The Lie-group kernels (mink's C extension) with which mink's FrameTask computes its error
+#: and Jacobian; None when mink runs its pure-Python path (``MINK_DISABLE_NATIVE``), which
+#: rounds differently, so that :class:`TrackerQP` is not used then.
+_MINK_LIE = _mink_frame_task._native
 
 
 @dataclass(frozen=True)
@@ -151,10 +164,6 @@ def home_branch_violation(q: np.ndarray, margin: float = 0.15) -> str:
     return ""
 
 
-def _quat_xyzw_to_wxyz(q: np.ndarray) -> np.ndarray:
-    return np.asarray(q, dtype=float)[..., [3, 0, 1, 2]]
-
-
 def _end_spheres(geom) -> list[tuple[np.ndarray, float]]:
     """(centre in the geom's body frame (3,) m, radius m) of the spheres at the two ends
     of a capsule's or cylinder's axis."""
@@ -239,8 +248,219 @@ def build_ik_model(tool_kind: str) -> IKModel:
     )
 
 
+class TrackerQP:
+    """The tracker's QP, assembled in place: the problem ``mink.build_ik`` builds for the
+    tracker's tasks and limits, to the last bit (the same floating-point operations, up to
+    exact rewrites such as ``-(a b) = (-a) b``), into buffers allocated once and without
+    mink's per-call objects (tasks' residuals, limits' constraints, geom distances).  The
+    rows are mink's, in its order, but for those it bounds by +inf (0 dq <= inf, for the
+    clearance spheres beyond the detection distance), which would cost daqp time for
+    nothing: its solution without them is the same to the last bit.
+
+    ``min 1/2 dq' P dq + q' dq  s.t.  G dq <= h`` over the joint displacement dq (nv,) rad of
+    a step of length dt s (both tasks have gain 1, the dead-beat step):
+
+    * objective: the tasks' weighted residuals stacked as mink stacks them, ``W = [c_f J_f;
+      c_p I]`` (6 + nv, nv) and ``e = [-c_f e_f; -c_p (q - q_p)]`` (6 + nv,), with ``e_f``
+      (6,) and ``J_f`` (6, nv) the frame task's error (the tip-frame twist from the tip to
+      the target, m and rad) and Jacobian, ``c_f`` its costs (per m, per rad), ``c_p`` the
+      posture cost (per rad) and ``q_p`` the posture target;
+      ``P = W'W + (1e-12 + lm_damping |c_f e_f|^2) I`` and ``q = -W'e``;
+    * rows 0:nv and nv:2nv, the configuration limit: ``dq <= g (q_max - q)`` and
+      ``-dq <= g (q - q_min)``, g = 0.95;
+    * rows 2nv:4nv, the velocity limit: ``+-dq <= v_max dt``;
+    * then a row for each clearance sphere nearer the table top than the detection
+      distance, in the order of mink's pairs.  At the distance ``d = (z_c - z_table) - r``
+      m (its centre's height over the plane less its radius) the row is
+      ``-n (dz_c/dq) dq <= gain max(d - d_min, 0)``.  The sphere's lowest point moves with
+      its centre along the plane's normal, so the distance's gradient is that of the
+      centre's height, the z row of the centre's Jacobian (``mj_jacGeom``); n = 1 but for
+      rounding, see :meth:`_clearance`.
+
+    The frame task's error and Jacobian use mink's own Lie-group kernels
+    (:data:`_MINK_LIE`); everything else is numpy and the MuJoCo API on the model's data.
+
+    Args:
+        model: the IK model (hinge joints, all limited).
+        data: its data, holding the kinematics of the current configuration
+            (``mj_kinematics`` and ``mj_comPos``, as ``mink.Configuration.update`` leaves it).
+        site_id: the tool tip site.
+        config: the costs, damping and limits.
+        clearance_pairs: (geom, geom) ids of sphere-plane pairs, in the order of their rows;
+            all with the same plane, whose normal is +z.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        site_id: int,
+        config: TrackerConfig,
+        clearance_pairs: list[tuple[int, int]],
+    ) -> None:
+        nv = model.nv
+        if model.nq != nv or not np.all(model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE):
+            raise ValueError("the tracker's QP needs a model of hinge joints only")
+        if not np.all(model.jnt_limited):
+            raise ValueError("the tracker's QP needs every joint limited")
+        self._model, self._data, self._site = model, data, site_id
+        # Views into data (its arrays stay in place for its lifetime).
+        self._qpos = data.qpos
+        self._site_xpos, self._site_xmat = data.site_xpos[site_id], data.site_xmat[site_id]
+
+        # Objective.  The buffers hold -e (its signs cancel in P and in |e_f|^2), so that
+        # ``q = (-e) W`` needs no negation.
+        cost = np.zeros(6)  # as FrameTask.set_position_cost and set_orientation_cost
+        cost[:3] = config.position_cost
+        cost[3:] = config.orientation_cost
+        self._cost = cost
+        self._minus_cost = -cost[:, None]
+        self._posture_cost = np.full(nv, float(config.posture_cost))
+        self._lm_damping = config.lm_damping
+        self._jac = np.empty((6, nv))  # world-aligned, from mj_jacSite
+        self._jacp, self._jacr = self._jac[:3], self._jac[3:]
+        self._jac_tip = np.empty((6, nv))  # in the tip frame
+        self._jlog_jac = np.empty((6, nv))
+        self._W = np.empty((6 + nv, nv))
+        self._W_frame, self._WT = self._W[:6], self._W.T
+        self._W[6:] = self._posture_cost[:, None] * np.eye(nv)  # PostureTask's: constant
+        self._minus_e = np.empty(6 + nv)
+        self._minus_e_frame, self._minus_e_posture = self._minus_e[:6], self._minus_e[6:]
+        self.P = np.empty((nv, nv))
+        self._P_diagonal = self.P.reshape(-1)[:: nv + 1]
+        self.q = np.empty(nv)
+
+        # Joint limits: mink's ConfigurationLimit rows, then VelocityLimit's.
+        n_pairs = len(clearance_pairs)
+        self._limit_rows = 4 * nv
+        self.G = np.zeros((4 * nv + n_pairs, nv))
+        self.h = np.empty(4 * nv + n_pairs)
+        eye = np.eye(nv)
+        self.G[: 4 * nv] = np.vstack([eye, -eye, eye, -eye])
+        # Rows 0:2nv as (2, nv): g ([q_max; -q_min] - [q; -q]).
+        self._h_range = self.h[: 2 * nv].reshape(2, nv)
+        self._range = np.vstack([model.jnt_range[:, 1], -model.jnt_range[:, 0]])
+        self._signs = np.array([[1.0], [-1.0]])
+        self._h_velocity = self.h[2 * nv : 4 * nv]
+        self._velocity = np.tile(np.asarray(config.velocity_limits, dtype=float), 2)
+        self._dt = None  # of the velocity rows
+
+        # Table clearance.
+        is_plane = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
+        planes = {g for pair in clearance_pairs for g in pair if is_plane[g]}
+        if len(planes) != 1:
+            raise ValueError("the clearance pairs must share one plane")
+        (plane,) = planes
+        spheres = np.array([g2 if g1 == plane else g1 for g1, g2 in clearance_pairs], dtype=int)
+        if not np.all(model.geom_type[spheres] == mujoco.mjtGeom.mjGEOM_SPHERE):
+            raise ValueError("the clearance pairs must be sphere-plane pairs")
+        if not np.array_equal(data.geom_xmat[plane][[2, 5, 8]], [0.0, 0.0, 1.0]):
+            raise ValueError("the clearance plane's normal must be +z")
+        self._ids = spheres.tolist()
+        self._pair = {g: i for i, g in enumerate(self._ids)}  # geom id -> pair index
+        self._radius = model.geom_size[spheres, 0].tolist()
+        self._table_z = float(data.geom_xpos[plane, 2])  # a world body geom: constant
+        self._detection = config.clearance_detection
+        self._minimum = config.clearance
+        self._clearance_gain = config.clearance_gain
+        # Per geom (ngeom,), m: the height under which a clearance sphere's centre may be
+        # within the detection distance (1 nm beyond rounding; -inf for the other geoms).
+        self._geom_z = data.geom_xpos[:, 2]
+        self._z_near = np.full(model.ngeom, -np.inf)
+        self._z_near[spheres] = self._table_z + np.array(self._radius) + self._detection + 1e-9
+        self._near = np.empty(model.ngeom, dtype=bool)
+        self._jacp_sphere = np.empty((3, nv))
+
+    def assemble(
+        self, target: np.ndarray, posture: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(P, q, G, h)`` at the current configuration.
+
+        Args:
+            target: the tip's target pose, wxyz_xyz (7,) (quaternion, position m).
+            posture: the posture target (nv,), rad.
+            dt: step length, s.
+
+        Returns:
+            P (nv, nv), q (nv,), G (m, nv) and h (m,), m = 4 nv + the spheres near the
+            table: views of this object's buffers, overwritten by the next call.
+        """
+        self._objective(target, posture)
+        self._limits(dt)
+        rows = self._limit_rows + self._clearance()
+        return self.P, self.q, self.G[:rows], self.h[:rows]
+
+    def _objective(self, target: np.ndarray, posture: np.ndarray) -> None:
+        lie = _MINK_LIE
+        # FrameTask._error_and_jacobian: e_f = log(T_bt), J_f = -jlog(T_tb) A(T_bw) J_world.
+        frame = lie.xmat_xpos_to_wxyz_xyz(self._site_xmat, self._site_xpos)
+        error = lie.se3_rminus(target, frame)
+        jlog = lie.se3_jlog(lie.se3_inverse_multiply(target, frame))
+        mujoco.mj_jacSite(self._model, self._data, self._jacp, self._jacr, self._site)
+        np.matmul(lie.se3_rotation_adjoint_from_xmat(self._site_xmat), self._jac, out=self._jac_tip)
+        np.matmul(jlog, self._jac_tip, out=self._jlog_jac)
+        # Task._weighted_residual: c_f J_f, and -c_f e_f (negated, see __init__).
+        np.multiply(self._minus_cost, self._jlog_jac, out=self._W_frame)
+        np.multiply(self._cost, error, out=self._minus_e_frame)
+        mu = self._lm_damping * float(self._minus_e_frame @ self._minus_e_frame)
+        # PostureTask (no LM term); q - q_p is mj_differentiatePos's for hinges.
+        np.subtract(self._qpos, posture, out=self._minus_e_posture)
+        self._minus_e_posture *= self._posture_cost
+        # build_ik's _compute_qp_objective.
+        np.matmul(self._WT, self._W, out=self.P)
+        self._P_diagonal += BUILD_IK_DAMPING + mu
+        np.matmul(self._minus_e, self._W, out=self.q)
+
+    def _limits(self, dt: float) -> None:
+        np.multiply(self._signs, self._qpos, out=self._h_range)
+        np.subtract(self._range, self._h_range, out=self._h_range)
+        self._h_range *= CONFIGURATION_LIMIT_GAIN
+        if dt != self._dt:
+            np.multiply(self._velocity, dt, out=self._h_velocity)
+            self._dt = dt
+
+    def _clearance(self) -> int:
+        """Write the rows of the spheres near the table after the joint limits' (in the
+        order of the pairs); return their number."""
+        if not np.count_nonzero(np.less(self._geom_z, self._z_near, out=self._near)):
+            return 0
+        G, h, n = self.G, self.h, 0
+        # A loop over the spheres near the table, in the order of the pairs (one or two as
+        # a rule, a handful with the arm held on the table), costs less than the dozens of
+        # array operations of the same over all of them.
+        for i in sorted(self._pair[g] for g in np.flatnonzero(self._near).tolist()):
+            g, r = self._ids[i], self._radius[i]
+            z_i = float(self._geom_z[g])  # the centre's height, m
+            d = (z_i - self._table_z) - r
+            # mink drops a pair within 1e-12 of the detection distance, which mj_geomDistance
+            # returns for the pairs beyond it.
+            if not self._detection - d >= 1e-12:
+                continue
+            # mink multiplies the gradient by the unit normal between mj_geomDistance's
+            # witness points, s / |s| with s their separation: at times 1 - 2^-53 rather
+            # than 1.  The same here (the plane-sphere contact point, the witness points
+            # half the distance to either side, mju_normalize3's |s| (1 / |s|)), so that the
+            # rows are mink's to the last bit: an ulp in G can change which constraints
+            # daqp takes as active where they hold within its primal tolerance.  (Where
+            # |s| < 1e-15, mju_normalize3 falls back to the normal +x, and mink's row to
+            # the x gradient; here it stays the z gradient.)
+            half = -0.5 * d
+            contact = z_i + (half - r)
+            s = abs((contact - half) - (contact + half))
+            normal = s * (1.0 / s) if s >= 1e-15 else 1.0
+            # The z row of the Jacobian at the centre: that of the lowest point.
+            row = self._limit_rows + n
+            mujoco.mj_jacGeom(self._model, self._data, self._jacp_sphere, None, g)
+            np.multiply(self._jacp_sphere[2], -normal, out=G[row])
+            # CollisionAvoidanceLimit's bound, with dt = 1 (StepCollisionAvoidanceLimit).
+            h[row] = self._clearance_gain * (d - self._minimum) if d > self._minimum else 0.0
+            n += 1
+        return n
+
+
 class Tracker:
-    """Differential-IK tracker of the tool tip: one mink QP per IK step.
+    """Differential-IK tracker of the tool tip: one QP (mink's, see :class:`TrackerQP`) per
+    IK step.
 
     Args:
         tool_kind: the tool on the flange.
@@ -266,26 +486,35 @@ class Tracker:
         self.posture_task = mink.PostureTask(model, cost=cfg.posture_cost)
         self.posture_task.set_target(HOME_Q.copy())
         self.tasks = [self.frame_task, self.posture_task]
+        clearance = StepCollisionAvoidanceLimit(
+            model,
+            geom_pairs=[(self.ik.clearance_geoms, [self.ik.table_geom])],
+            gain=cfg.clearance_gain,
+            minimum_distance_from_collisions=cfg.clearance,
+            collision_detection_distance=cfg.clearance_detection,
+        )
         self.limits = [
-            mink.ConfigurationLimit(model, gain=0.95),
+            mink.ConfigurationLimit(model, gain=CONFIGURATION_LIMIT_GAIN),
             mink.VelocityLimit(model, dict(zip(names, cfg.velocity_limits, strict=True))),
-            StepCollisionAvoidanceLimit(
-                model,
-                geom_pairs=[(self.ik.clearance_geoms, [self.ik.table_geom])],
-                gain=cfg.clearance_gain,
-                minimum_distance_from_collisions=cfg.clearance,
-                collision_detection_distance=cfg.clearance_detection,
-            ),
+            clearance,
         ]
         self.fallback_solvers = [s for s in FALLBACK_SOLVERS if s in qpsolvers.available_solvers]
         self._site_id = model.site(self.ik.tip_site).id
+        # set_target writes into the target the frame task holds, set here once.
+        self.frame_task.set_target_from_configuration(self.configuration)
+        #: The QP assembled in place (None: by mink.build_ik, see :data:`_MINK_LIE`).
+        self.qp = None
+        if _MINK_LIE is not None:
+            self.qp = TrackerQP(
+                model, self.configuration.data, self._site_id, cfg, clearance.geom_id_pairs
+            )
         #: QP solves that needed a fallback solver.
         self.fallbacks = 0
 
     @property
     def q(self) -> np.ndarray:
         """Reference configuration (6,), rad (a view, updated in place)."""
-        return self.configuration.q
+        return self.configuration.data.qpos
 
     def tip_position(self) -> np.ndarray:
         """Reference tip position (3,), m (a view, updated in place)."""
@@ -293,13 +522,22 @@ class Tracker:
 
     def set_target(self, position: np.ndarray, quat_xyzw: np.ndarray) -> None:
         """Target tip pose: position (3,) m, orientation quaternion (4,) xyzw."""
-        wxyz_xyz = np.concatenate([_quat_xyzw_to_wxyz(quat_xyzw), np.asarray(position, float)])
-        self.frame_task.set_target(mink.SE3(wxyz_xyz=wxyz_xyz))
+        # In place (wxyz_xyz): mink's path and TrackerQP read the same array, and no SE3 is
+        # built per step.
+        target = self.frame_task.transform_target_to_world.wxyz_xyz
+        target[0] = quat_xyzw[3]
+        target[1:4] = quat_xyzw[:3]
+        target[4:] = position
 
     def _solve(self, dt: float) -> np.ndarray:
         """Joint velocity (6,) rad/s of one QP step of length ``dt`` s."""
-        problem = mink.build_ik(self.configuration, self.tasks, dt, limits=self.limits)
-        x, _, exitflag, _ = daqp.solve(problem.P, problem.q, problem.G, problem.h)
+        if self.qp is None:
+            problem = mink.build_ik(self.configuration, self.tasks, dt, limits=self.limits)
+            P, q, G, h = problem.P, problem.q, problem.G, problem.h
+        else:
+            target = self.frame_task.transform_target_to_world.wxyz_xyz
+            P, q, G, h = self.qp.assemble(target, self.posture_task.target_q, dt)
+        x, _, exitflag, _ = daqp.solve(P, q, G, h)
         if exitflag >= 1:
             return x / dt
         for solver in self.fallback_solvers:
