@@ -16,6 +16,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 
 from envs.skill import Skill, get_skill  # noqa: E402
 from experiments.episodes import EpisodeOutcome  # noqa: E402
@@ -187,12 +188,34 @@ def summary_table(outcomes: list[EpisodeOutcome], skill: Skill) -> str:
 PANEL_COLUMNS = 4
 
 
-def _figure_title(fig, title: str, bottom: float = 0.0) -> None:
-    """A title wrapped to the figure's width, and the panels laid out below it."""
+def _figure_title(fig, title: str, bottom: float = 0.0, grid: bool = False) -> None:
+    """A title wrapped to the figure's width, and the panels laid out below it (``bottom``:
+    the fraction of the height kept for a legend, or for a grid any value > 0): by
+    ``tight_layout``, or for a ``grid`` of :func:`_panel_grid` panels (whose titles are two
+    lines) by fixed margins, as tight_layout costs about 0.15 s per panel (7 s for the 48
+    panels of a RAIL report's three grids)."""
     width_chars = max(30, int(fig.get_figwidth() * 11))
     lines = textwrap.wrap(title, width_chars)
-    fig.suptitle("\n".join(lines), fontsize=9)
-    fig.tight_layout(rect=(0, bottom, 1, 1))  # tight_layout leaves room for the suptitle
+    if not grid:
+        fig.suptitle("\n".join(lines), fontsize=9)
+        fig.tight_layout(rect=(0, bottom, 1, 1))  # tight_layout leaves room for the suptitle
+        return
+    height = fig.get_figheight()  # inches: the title 0.1 in from the top, then the panels'
+    fig.suptitle("\n".join(lines), fontsize=9, y=1.0 - 0.1 / height, va="top")
+    top = 1.0 - (0.15 + 0.18 * len(lines) + 0.45) / height  # own titles, two lines each
+    legend = 0.45 if bottom else 0.0  # inches under the panels for a figure legend
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=(0.55 + legend) / height, top=top,
+                        hspace=0.6, wspace=0.35)  # fmt: skip
+
+
+def _joined(curves: list[np.ndarray]) -> np.ndarray:
+    """Curves (K_i, d) as one (sum K_i + n - 1, d) array with NaN rows between them: one
+    artist draws them all (a Line per curve costs matplotlib 10 ms per hundred)."""
+    curves = [np.asarray(c, dtype=float) for c in curves if len(c)]
+    if not curves:
+        return np.zeros((0, 3))
+    gap = np.full((1, curves[0].shape[1]), np.nan)
+    return np.concatenate([part for c in curves for part in (c, gap)][:-1])
 
 
 def _panel_grid(n_panels: int, size: tuple[float, float], projection: str | None = None):
@@ -220,12 +243,15 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 4.0), projection="3d")
     for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
-        for demo in _learned(fits, group, method, config):
-            ax.plot(*demo.pos.T, color="0.8", lw=0.6)
-        for outcome in members:
-            ax.plot(*outcome.path.T, color="tab:blue", lw=1.0)
-            if "tip" in outcome.series:
-                ax.plot(*outcome.series["tip"].T, color="tab:red", lw=0.6, ls=":")
+        # Every 5th sample of a demonstration (1000 samples, 0.5 mm apart): the same drawing.
+        demos = _joined([demo.pos[::5] for demo in _learned(fits, group, method, config)])
+        planned = _joined([outcome.path for outcome in members])
+        tips = _joined([o.series["tip"] for o in members if "tip" in o.series])
+        for curve, style in ((demos, dict(color="0.8", lw=0.6)),
+                             (planned, dict(color="tab:blue", lw=1.0)),
+                             (tips, dict(color="tab:red", lw=0.6, ls=":"))):  # fmt: skip
+            if len(curve):
+                ax.plot(*curve.T, **style)
         ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.set_xlabel("x (m)", fontsize=7)
         ax.set_ylabel("y (m)", fontsize=7)
@@ -237,7 +263,7 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
         plt.Line2D([], [], color="tab:red", ls=":", label="tool tip (executed)"),
     ]
     _figure_title(fig, "Learned demonstrations, planned reproductions and the executed tool-tip "
-                  "path (robot base frame)", bottom=0.05)  # fmt: skip
+                  "path (robot base frame)", bottom=0.05, grid=True)  # fmt: skip
     fig.legend(handles=handles, loc="lower center", ncol=3)
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -252,19 +278,24 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 3.0))
     for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+        # One collection per line style, a colour per episode: one artist for the panel.
+        curves: dict[str, list[np.ndarray]] = defaultdict(list)
+        colours: dict[str, list[str]] = defaultdict(list)
         for k, outcome in enumerate(members):
             series = outcome.series
             if key not in series:
                 continue
-            colour = f"C{k % 10}"
             values = np.asarray(series[key])
             if signal.from_start:  # e.g. the block's displacement from where it started
                 values = np.linalg.norm(values - values[0], axis=1)
-            if values.ndim == 2:
-                for cap, style in zip(range(values.shape[1]), ("-", "--"), strict=False):
-                    ax.plot(series["time"], scale * values[:, cap], lw=0.8, ls=style, color=colour)
-            else:
-                ax.plot(series["time"], scale * values, lw=0.8, color=colour)
+            columns = values.reshape(len(values), -1).T[:2]
+            for column, style in zip(columns, ("-", "--"), strict=False):
+                curves[style].append(np.column_stack([series["time"], scale * column]))
+                colours[style].append(f"C{k % 10}")
+        for style, lines in curves.items():
+            ax.add_collection(LineCollection(lines, colors=colours[style], linewidths=0.8,
+                                             linestyles=style))  # fmt: skip
+        ax.autoscale_view()
         if signal.threshold is not None:
             ax.axhline(scale * signal.threshold, color="k", lw=0.6, ls=":")
         ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
@@ -272,7 +303,7 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    _figure_title(fig, signal.title)
+    _figure_title(fig, signal.title, grid=True)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -317,12 +348,12 @@ def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.0, 4.0))
     for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
-        for outcome in members:
-            if len(outcome.demonstration):
-                ax.plot(*outcome.demonstration[:, :2].T, color="0.8", lw=0.8)
-            ink = outcome.series.get("ink")
-            if ink is not None and len(ink):
-                ax.plot(*np.asarray(ink)[:, :2].T, ".", color="tab:red", ms=0.8)
+        demos = _joined([o.demonstration[:, :2] for o in members])
+        ink = _joined([np.asarray(o.series["ink"])[:, :2] for o in members if "ink" in o.series])
+        if len(demos):
+            ax.plot(*demos.T, color="0.8", lw=0.8)
+        if len(ink):
+            ax.plot(*ink.T, ".", color="tab:red", ms=0.8)
         ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)", fontsize=8)
@@ -332,7 +363,7 @@ def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
         plt.Line2D([], [], color="0.8", label="test demonstration"),
         plt.Line2D([], [], color="tab:red", marker=".", ls="none", label="ink (pen on board)"),
     ]
-    _figure_title(fig, "Ink traces on the board (seen from above)", bottom=0.05)
+    _figure_title(fig, "Ink traces on the board (seen from above)", bottom=0.05, grid=True)
     fig.legend(handles=handles, loc="lower center", ncol=2)
     fig.savefig(path, dpi=90)
     plt.close(fig)
