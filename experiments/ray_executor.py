@@ -3,8 +3,9 @@
 
 :func:`run_tasks_on_ray` connects to the cluster at ``address`` (``"HOST:PORT"`` of a head
 started with ``ray start --head``; ``"local"`` starts a private one on this machine with
-``num_cpus`` CPUs), submits ``function(task)`` for every task, at most a few per cluster CPU
-in flight (a task's arguments go through Ray's object store), and hands each result to
+``num_cpus`` CPUs; the connection is closed at the end), submits ``function(task)`` for every
+task, at most a few per cluster CPU in flight (a task's arguments go through Ray's object
+store), and hands each result to
 ``on_result(index, result)`` in this process as it completes, with one progress bar over the
 whole cluster; a task that raised, or whose worker died, is ``on_crash(index, reason)``.  The
 functions run in Ray's worker processes: every worker must import this package (on another
@@ -79,6 +80,7 @@ def run_tasks_on_ray(
     if not tasks:
         return
     ray = import_ray()
+    connected_here = not ray.is_initialized()
     cpus = connect(address, num_cpus)
     remote = ray.remote(num_cpus=1, max_retries=0)(function)
     pending: dict = {}  # object ref -> task index
@@ -117,6 +119,8 @@ def run_tasks_on_ray(
             ray.cancel(ref, force=True)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        if connected_here:  # leave no Ray threads behind: the job forks workers after this
+            ray.shutdown()
     if stop:
         raise Interrupted(stop[0], finished, len(tasks))
 

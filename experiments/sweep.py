@@ -41,6 +41,7 @@ import dataclasses
 import itertools
 import logging
 import os
+import socket
 import sys
 import time
 import tomllib
@@ -61,7 +62,13 @@ from experiments.code_version import code_version
 from experiments.data import rail as rail_data
 from experiments.episode_row import BASE_COLUMNS, KEY_COLUMNS
 from experiments.episodes import EpisodeSpec, load_outcome, plot_data_path, run_episodes
-from experiments.executor import INTERRUPT_EXIT_STATUS, Executor, Interrupted, local_executor
+from experiments.executor import (
+    INTERRUPT_EXIT_STATUS,
+    Executor,
+    Interrupted,
+    local_executor,
+    run_tasks,
+)
 from experiments.files import write_text_atomically
 from experiments.provenance import command_line, write_run_info
 from experiments.rail import GROUPINGS, MODES, ORIENTATIONS, JobOptions
@@ -227,33 +234,50 @@ def sweep_order(row: dict) -> tuple:
     return (row["skill"], row["seed"], *rail_result_order(row))
 
 
-def plan(sweep: Sweep, data_dir: Path) -> tuple[list[EpisodeSpec], dict]:
+def _plan_one(job: tuple[Sweep, str, int, Path]) -> tuple[list[EpisodeSpec], dict]:
+    """The episodes and fits of one (skill, seed) of a sweep (run in a worker process)."""
+    sweep, skill, seed, data_dir = job
+    expect_truncated_em()
+    loaded = sorted({*sweep.users, *(sweep.test_users or ())}) if sweep.users else None
+    demos = rail_data.load_skill(data_dir, get_skill(skill).data, users=loaded)
+    options = JobOptions(
+        skill=skill, methods=sweep.methods, configs=None, users=sweep.users,
+        test_users=sweep.test_users, data_dir=data_dir, out=sweep.out, record=None, jobs=1,
+        seed=seed, smoke=sweep.smoke, mode=sweep.mode, orientation=sweep.orientation,
+        groupings=sweep.groups,
+    )  # fmt: skip
+    return plan_rail_episodes(options, demos)
+
+
+def plan(sweep: Sweep, data_dir: Path, jobs: int) -> tuple[list[EpisodeSpec], dict]:
     """Every episode of the sweep and the fits, keyed by (skill, seed) then as the RAIL job
-    keys them."""
-    specs: list[EpisodeSpec] = []
-    fits: dict = {}
-    for skill in sweep.skills:
-        loaded = sorted({*sweep.users, *(sweep.test_users or ())}) if sweep.users else None
-        demos = rail_data.load_skill(data_dir, get_skill(skill).data, users=loaded)
-        for seed in sweep.seeds:
-            options = JobOptions(
-                skill=skill, methods=sweep.methods, configs=None, users=sweep.users,
-                test_users=sweep.test_users, data_dir=data_dir, out=sweep.out, record=None,
-                jobs=1, seed=seed, smoke=sweep.smoke, mode=sweep.mode,
-                orientation=sweep.orientation, groupings=sweep.groups,
-            )  # fmt: skip
-            log.info("planning %s, seed %d: fitting %d methods", skill, seed, len(sweep.methods))
-            skill_specs, skill_fits = plan_rail_episodes(options, demos)
-            specs += skill_specs
-            fits[skill, seed] = skill_fits
+    keys them; each (skill, seed) fitted and planned in one of ``jobs`` local processes."""
+    work = [(sweep, skill, seed, data_dir) for skill in sweep.skills for seed in sweep.seeds]
+    planned: dict[int, tuple[list[EpisodeSpec], dict]] = {}
+    failures: dict[int, str] = {}
+    run_tasks(_plan_one, work, jobs, planned.__setitem__, failures.__setitem__,
+              desc="planning (fits)")  # fmt: skip
+    if failures:
+        index, reason = min(failures.items())
+        raise RuntimeError(f"planning {work[index][1]}, seed {work[index][2]} failed: {reason}")
+    specs = [spec for i in range(len(work)) for spec in planned[i][0]]
+    fits = {(skill, seed): planned[i][1] for i, (_, skill, seed, _) in enumerate(work)}
     return specs, fits
 
 
-def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool, argv) -> int:
-    """Plan, run the episodes not yet in ``<out>/results.csv``, write the reports."""
+def run_sweep(
+    sweep: Sweep, executor: Executor, executor_name: str, force: bool, argv, jobs: int
+) -> int:
+    """Plan, run the episodes not yet in ``<out>/results.csv``, write the reports (planning
+    and reports on ``jobs`` local processes)."""
     started = time.perf_counter()
     data_dir = rail_data.find_or_download(sweep.data_dir)
-    specs, fits = plan(sweep, data_dir)
+    try:
+        specs, fits = plan(sweep, data_dir, jobs)
+    except Interrupted as stop:
+        print(f"interrupted ({stop.signal_name}) while planning: no episode ran",
+              file=sys.stderr)  # fmt: skip
+        return INTERRUPT_EXIT_STATUS
     planned = time.perf_counter() - started
     table = ResultsTable(sweep.out / "results.csv", sweep_columns(sweep.skills), KEY_COLUMNS)
     keys = [table.key(spec.identity()) for spec in specs]
@@ -270,49 +294,83 @@ def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool,
               f"{command_line('sweep', argv)}", file=sys.stderr)  # fmt: skip
         return INTERRUPT_EXIT_STATUS
     table.save(sweep_order)
-    elapsed = time.perf_counter() - started
-    write_reports(sweep, table, fits, elapsed, len(todo), executor_name, argv)
-    print(f"{len(todo)} episodes run, whole sweep {elapsed:.1f} s wall time ({planned:.1f} s "
-          f"planning and fitting); wrote {sweep.out}/")  # fmt: skip
+    times = {"planning and fits": planned, "episodes": time.perf_counter() - started - planned}
+    total = write_reports(sweep, table, fits, started, times, len(todo), executor_name, argv,
+                          jobs)  # fmt: skip
+    print(f"{len(todo)} episodes run; the whole sweep took {total:.1f} s wall time (planning and "
+          f"fits {planned:.1f} s, episodes {times['episodes']:.1f} s, reports "
+          f"{total - planned - times['episodes']:.1f} s); wrote {sweep.out}/")  # fmt: skip
     return 0
 
 
-def write_reports(sweep: Sweep, table: ResultsTable, fits: dict, elapsed: float, ran: int,
-                  executor_name: str, argv) -> None:  # fmt: skip
-    """Each skill's report in ``<out>/<skill>/`` and the index ``<out>/README.md``."""
-    from experiments.rail_report import RunFacts, markdown_table, success_rows, write_report
+def _report_one(job: tuple) -> None:
+    """One skill's report (run in a worker process)."""
+    from experiments.rail_report import write_report
+
+    out, skill, outcomes, fits, facts = job
+    (out / skill).mkdir(parents=True, exist_ok=True)
+    write_report(out / skill, skill, outcomes, fits, facts)
+
+
+def write_reports(sweep: Sweep, table: ResultsTable, fits: dict, started: float,
+                  times: dict[str, float], ran: int, executor_name: str, argv,
+                  jobs: int) -> float:  # fmt: skip
+    """Each skill's report in ``<out>/<skill>/`` (``jobs`` at a time) and the index
+    ``<out>/README.md``; ``started`` is the sweep's ``time.perf_counter()`` at its start and
+    ``times`` the seconds of its phases so far.  Returns the whole sweep's wall time, s."""
+    from experiments.rail_report import RunFacts, markdown_table, success_rows
 
     command = command_line("sweep", argv)
     current = [r for r in table.rows if r["code_version"] == code_version()]
-    sections = []
+    facts = RunFacts(command=command, groupings=sweep.groups, jobs=jobs, mode=sweep.mode,
+                     elapsed=times["episodes"], ran=ran, other_versions=0)  # fmt: skip
+    work, sections = [], []
     for skill in sweep.skills:
         rows = sorted((r for r in current if r["skill"] == skill), key=sweep_order)
         if not rows:
             continue
-        labelled = {}
+        skill_fits = {}
         for seed in sweep.seeds:
-            labelled |= fits.get((skill, seed), {})
+            skill_fits |= fits.get((skill, seed), {})
         outcomes = [load_outcome(r, plot_data_path(sweep.out, table.key(r))) for r in rows]
-        (sweep.out / skill).mkdir(parents=True, exist_ok=True)
-        facts = RunFacts(command=command, groupings=sweep.groups, jobs=0, mode=sweep.mode,
-                         elapsed=elapsed, ran=ran, other_versions=0)  # fmt: skip
-        write_report(sweep.out / skill, skill, outcomes, labelled, facts)
+        work.append((sweep.out, skill, outcomes, skill_fits, facts))
         sections.append(f"## {skill}\n\n{markdown_table(success_rows(rows))}\n\n"
                         f"[report]({skill}/README.md)")  # fmt: skip
+    failures: dict[int, str] = {}
+    run_tasks(_report_one, work, jobs, lambda i, r: None, failures.__setitem__, desc="reports")
+    for index, reason in failures.items():
+        log.error("the %s report failed: %s", work[index][1], reason)
     counts = defaultdict(int)
     for row in current:
         counts[row["skill"]] += 1
+    total = time.perf_counter() - started
+    phases = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
     text = (
         f"# Sweep `{sweep.path.name}`\n\nRebuilt by `{command}`: "
         f"{sum(counts.values())} episodes ({', '.join(f'{s} {n}' for s, n in counts.items())}), "
-        f"{ran} run now on {executor_name}; the whole sweep took {elapsed:.0f} s wall time "
-        f"(planning, fits, episodes and reports). Rows in `results.csv`.\n\n"
+        f"{ran} run now on {executor_name}; the whole sweep took {total:.0f} s wall time "
+        f"({phases}, the rest reports). Rows in `results.csv`.\n\n"
         + "\n\n".join(sections)
         + "\n"
     )
     write_text_atomically(sweep.out / "README.md", text)
-    write_run_info(sweep.out, "sweep", argv, elapsed_seconds=round(elapsed, 1), ran=ran,
-                   executor=executor_name, episodes=sum(counts.values()))  # fmt: skip
+    write_run_info(sweep.out, "sweep", argv, elapsed_seconds=round(total, 1), ran=ran,
+                   executor=executor_name, episodes=sum(counts.values()),
+                   phases_seconds={k: round(v, 1) for k, v in times.items()})  # fmt: skip
+    return total
+
+
+def _check_reachable(address: str) -> None:
+    """Exit with one line unless something listens at ``HOST:PORT`` (before any fit: Ray
+    itself connects after the planning, which forks worker processes)."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise fail(f"--address {address!r}: expected HOST:PORT, e.g. 10.0.0.5:6379")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as exc:
+        raise fail(f"--address {address}: no Ray head answers there ({exc.strerror or exc})"
+                   "; start one with: ray start --head --port " + port) from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -355,18 +413,21 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is not None:
         sweep = dataclasses.replace(sweep, out=args.out)
     if args.executor == "ray":
-        from experiments.ray_executor import RayUnavailable, connect, ray_executor
+        from experiments.ray_executor import RayUnavailable, import_ray, ray_executor
 
         address = args.address or "local"
         try:
-            cpus = connect(address, args.jobs)
-        except (RayUnavailable, ConnectionError) as exc:
+            import_ray()
+        except RayUnavailable as exc:
             raise fail(f"--executor ray: {exc}") from None
-        executor, name = ray_executor(address, args.jobs), f"Ray at {address} ({cpus} CPUs)"
+        if address != "local":
+            _check_reachable(address)
+        cpus = f"{args.jobs} CPUs" if address == "local" else "its CPUs"
+        executor, name = ray_executor(address, args.jobs), f"Ray at {address} ({cpus})"
     else:
         executor, name = local_executor(args.jobs), f"{args.jobs} local processes"
     expect_truncated_em()
-    return run_sweep(sweep, executor, name, args.force, argv)
+    return run_sweep(sweep, executor, name, args.force, argv, args.jobs)
 
 
 if __name__ == "__main__":

@@ -724,3 +724,18 @@ def test_a_failed_download_leaves_no_empty_folders(server, checksums, tmp_path):
         rail.download(tmp_path / "other", server.base_url, progress=False,
                       checksums={"PUSHING/9.mat": "0" * 64})  # fmt: skip
     assert not (tmp_path / "other").exists()
+
+
+def test_a_demonstration_goes_to_another_process_whole(real_demos):
+    """Sweeps plan in worker processes: a demonstration survives pickling, read-only settings
+    included."""
+    import pickle
+    from types import MappingProxyType
+
+    demo = real_demos["PUSHING"][3]
+    copy = pickle.loads(pickle.dumps(demo))
+    assert isinstance(copy.preprocess, MappingProxyType) and copy.preprocess == demo.preprocess
+    for name in ("time", "pos", "vel", "acc", "obj", "raw_time", "raw_pos", "raw_quat"):
+        np.testing.assert_array_equal(getattr(copy, name), getattr(demo, name))
+    assert (copy.skill, copy.user, copy.demo, copy.source) == (demo.skill, demo.user, demo.demo,
+                                                                 demo.source)  # fmt: skip

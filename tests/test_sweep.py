@@ -69,6 +69,14 @@ def test_a_grid_expands_into_one_method_per_combination(tmp_path):
                      "cartesian:bend_gain=0.5,stretch_gain=1.0"]  # fmt: skip
 
 
+def test_a_ray_address_where_nothing_listens_is_one_line(tmp_path, capsys):
+    (tmp_path / "ok.toml").write_text("skills = ['reach']\n")
+    with pytest.raises(SystemExit):
+        sweep.main([str(tmp_path / "ok.toml"), "--executor", "ray", "--address", "127.0.0.1:1"])
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no Ray head answers there" in err
+
+
 def test_without_ray_the_ray_executor_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
     (tmp_path / "ok.toml").write_text("skills = ['reach']\n")

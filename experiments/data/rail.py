@@ -22,6 +22,7 @@ and :func:`run_download`): ``download [--dest DIR] [--base-url URL] [--checksums
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import operator
 import os
@@ -185,6 +186,10 @@ def _bad_file(path: Path, problem: str) -> RailFileFormatError:
 # Records
 
 
+def _unpickle_demonstration(cells: dict) -> Demonstration:
+    return Demonstration(**(cells | {"preprocess": MappingProxyType(cells["preprocess"])}))
+
+
 @dataclass(frozen=True, eq=False)
 class Demonstration:
     """One kinesthetic demonstration of one RAIL skill by one user.
@@ -247,6 +252,13 @@ class Demonstration:
     raw_obj: np.ndarray = field(repr=False)
     preprocess: Mapping[str, float] = field(repr=False)
     source: Path = field(repr=False)
+
+    def __reduce__(self):
+        # ``preprocess`` is read-only (a MappingProxyType), which pickle cannot hold: a
+        # demonstration sent to another process carries a dict and gets its proxy back.
+        cells = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        cells["preprocess"] = dict(self.preprocess)
+        return _unpickle_demonstration, (cells,)
 
     @property
     def obj_position(self) -> np.ndarray:
