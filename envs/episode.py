@@ -17,12 +17,13 @@ result does not use.  Steps of :func:`run_task`:
    ``mj_step`` on position servos with velocity feed-forward; ``mode="kinematic"``: the arm
    placed on the reference, ``mj_forward``, nothing else moves: for tracking checks only)
    and the task scores it (``after_substep``: instability, contacts, the skill's monitor).
-   Measured on RAIL demonstrations: IK every step runs a press episode at about 10x real
-   time on one core, every 4th step at about 20x (``python -m experiments.bench sim``); the
+   Measured on RAIL demonstrations: IK every step runs a press episode at about 14x real
+   time on one core, every 4th step at about 30x (``python -m experiments.bench sim``); the
    kinematic RMS tracking error grows from 0.2 um to 4 um, the dynamic one (0.2..0.6 mm,
    servo lag) does not change.
-3. :class:`_Record`: the tool-tip tracking error (actual tip vs the path's target, m) and,
-   with ``EpisodeConfig.record``, the :class:`TimeSeries`.
+3. :class:`_Record`: the tool tip at every step, for the tracking error (actual tip vs
+   the path's target, m, taken after the loop) and, with ``EpisodeConfig.record``, the
+   :class:`TimeSeries`.
 4. :func:`_result`: the :class:`EpisodeResult`, its validity and success.
 
 An episode that fails ends with ``reason`` set, never with an exception:
@@ -48,7 +49,7 @@ from dm_control import mjcf
 
 from envs.config import EpisodeConfig
 from envs.events import Event
-from envs.geometry import GeomDescription, scene_geometry
+from envs.geometry import XYZW, GeomDescription, scene_geometry
 from envs.props import check_pose
 from envs.skill import canonical_skill
 from envs.tasks import RailTask, make_task
@@ -424,41 +425,58 @@ def _track(
 
 
 class _Record:
-    """The runner's own record of an episode: the tool tip against the path's target at
-    every scored step (squared error sum and maximum, m^2) and, with
-    ``EpisodeConfig.record``, the :class:`TimeSeries`."""
+    """The runner's own record of an episode: the tool tip at every scored step, ``tips``
+    (S, 3) m (row ``k - 1`` holds trajectory step ``k``: the loop scores the steps from 1
+    on until it stops), whose distance to the path's target :meth:`tracking_error` takes
+    after the loop, and, with ``EpisodeConfig.record``, the :class:`TimeSeries`."""
 
     def __init__(self, task: RailTask, physics, traj: Trajectory) -> None:
         model, data = physics.model.ptr, physics.data.ptr
         self.task, self.traj = task, traj
         self.data = data
         self.tip = data.site_xpos[model.site(task.tool.tip_site.full_identifier).id]
-        self.err2_sum = self.err2_max = 0.0
         self.wall_time = 0.0
         self.series = None
         if task.config.record:
             self.series = _allocate_series(model, task.series_steps, task.state.monitor.series)
+            self.tips = self.series.tip
+        else:
+            self.tips = np.zeros((task.series_steps, 3))
 
     def step(self, k: int) -> None:
         """Record step ``k`` of the trajectory, just scored by the task."""
-        target = self.traj.pos[k]
-        error = self.tip - target
-        err2 = float(error @ error)
-        self.err2_sum += err2
-        if err2 > self.err2_max:
-            self.err2_max = err2
+        i = k - 1
+        self.tips[i] = self.tip
         series = self.series
         if series is None:
             return
-        i, arm, data = self.task.state.steps - 1, self.task.arm, self.data
-        series.time[i] = float(self.traj.t[k])
+        arm, data = self.task.arm, self.data
         series.q[i] = data.qpos[arm.qpos]
         series.q_ref[i] = self.task.q_ref
-        series.target[i] = target
-        series.tip[i] = self.tip
         series.contact_force[i] = self.task.state.contacts.task_force
         series.body_pos[i] = data.xpos
-        series.body_quat[i] = data.xquat[:, [1, 2, 3, 0]]
+        data.xquat.take(XYZW, axis=1, out=series.body_quat[i], mode="clip")  # unbuffered
+
+    def tracking_error(self, steps: int) -> tuple[float, float]:
+        """RMS and maximum (m) of the tool tip's distance to the target over the first
+        ``steps`` scored steps (NaN without steps)."""
+        if not steps:
+            return np.nan, np.nan
+        error = self.tips[:steps] - self.traj.pos[1 : steps + 1]
+        # The figures a per-step "err2 = error @ error; sum += err2; if err2 > max: max =
+        # err2" gives, bit for bit: a (1, 3) by (3, 1) matmul is the same BLAS dot as a (3,)
+        # error @ error (einsum would round otherwise), cumsum adds in step order (np.sum
+        # pairs), fmax from 0 skips NaN as "err2 > max" does.
+        err2 = np.matmul(error[:, None, :], error[:, :, None])[:, 0, 0]
+        rms = np.sqrt(np.cumsum(err2)[-1] / steps)
+        return float(rms), float(np.sqrt(np.fmax.reduce(err2, initial=0.0)))
+
+    def time_series(self, steps: int) -> TimeSeries:
+        """The first ``steps`` rows of the series, time and target from the trajectory."""
+        series = self.series.truncated(steps)
+        series.time[:] = self.traj.t[1 : steps + 1]
+        series.target[:] = self.traj.pos[1 : steps + 1]
+        return series
 
 
 def _result(
@@ -478,8 +496,7 @@ def _result(
     result.sim_time = steps * cfg.dt
     result.reason = task.failure
     result.completed = not result.reason
-    result.tracking_rms = float(np.sqrt(record.err2_sum / steps)) if steps else np.nan
-    result.tracking_max = float(np.sqrt(record.err2_max)) if steps else np.nan
+    result.tracking_rms, result.tracking_max = record.tracking_error(steps)
     result.ik_failures = controller.ik_failures
     result.ik_fallbacks = controller.ik_fallbacks
     result.joint_limit_hits = controller.joint_limit_hits
@@ -493,7 +510,7 @@ def _result(
     )
     result.timing = timing
     if record.series is not None:
-        result.series = record.series.truncated(steps)
+        result.series = record.time_series(steps)
         result.geometry = scene_geometry(physics.model.ptr)
 
 

@@ -19,7 +19,12 @@
   when it stops (magnitude: peak normal force of the interval, N).  Intervals are
   debounced: one ends only after the pair has been apart for more than ``gap`` s
   (20 ms), so a tool that chatters against a block it pushes makes one interval, not
-  hundreds.  Normal forces come from ``mj_contactForce``, for non-ignored contacts only.
+  hundreds.  Normal forces are read for non-ignored contacts only: in an elliptic-cone
+  scene (every scene of :mod:`envs`) the contact's first constraint row of
+  ``efc_force``, which is what ``mj_contactForce`` copies out; otherwise from
+  ``mj_contactForce``.  The classification of a step's contacts is a function of their
+  geom pairs alone and is kept per sequence of pairs (an episode repeats a few of them for
+  thousands of steps), so a step costs a few dictionary look-ups.
 * :class:`HysteresisDetector`: onset when a signal rises to ``on``, release when it
   falls below ``off`` (button presses).
 """
@@ -124,6 +129,12 @@ class TaskContact:
     force: float
 
 
+#: Contact classifications kept per ContactMonitor: far more than the distinct sequences of
+#: geom pairs an episode shows (1 to 13 in RAIL episodes), few enough that a run of new ones
+#: cannot grow it without bound.
+_MAX_PLANS = 4096
+
+
 class ContactMonitor:
     """Per-step contact classification and contact events (see the module docstring).
 
@@ -133,9 +144,11 @@ class ContactMonitor:
         log: event log to append to.
         gap: debounce gap of contact intervals, s.
 
-    After each :meth:`step`: :attr:`task_contacts` (list of :class:`TaskContact`),
-    :attr:`task_force_by_body` (target body id -> total normal force, N) and
-    :attr:`task_force` (total tool-target normal force, N).
+    After each :meth:`step`: :attr:`task_force_by_body` (target body id -> total normal
+    force, N), :attr:`task_force_by_geom` (target geom id -> total normal force, N; a
+    target geom touched at zero force is a key), :attr:`task_force` (total tool-target
+    normal force, N), and, read before the next physics step (they read this step's
+    contacts), :attr:`task_contacts` and :meth:`task_position`.
     """
 
     def __init__(
@@ -151,46 +164,69 @@ class ContactMonitor:
         if self.roles.shape != (model.ngeom,):
             raise ValueError(f"geom_roles must have shape ({model.ngeom},), got {self.roles.shape}")
         self._body_names = [model.body(i).name for i in range(model.nbody)]
-        self._peak: dict[tuple[int, int, int], float] = {}  # open interval -> peak force
-        self._last_seen: dict[tuple[int, int, int], float] = {}
+        # Python lists: a step indexes them with Python ints, cheaper than numpy scalars.
+        self._class_of_geoms = _CLASS_OF_ROLES[self.roles[:, None], self.roles[None, :]].tolist()
+        self._role = self.roles.tolist()
+        self._geom_body = model.geom_bodyid.tolist()
+        self._elliptic = model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        #: geom pairs (ncon, 2) int32 as bytes -> the classified contacts (see _plan).
+        self._plans: dict[bytes, tuple[tuple[int, tuple[int, int, int], int, int], ...]] = {}
+        #: Open intervals: key -> [peak normal force N, last time s the pair touched].
+        self._open: dict[tuple[int, int, int], list[float]] = {}
         self._force = np.zeros(6)
         #: Contact intervals per class (index: ``CONTACT_*``).
         self.counts = np.zeros(len(CONTACT_CLASS_NAMES), dtype=int)
-        #: Peak normal force per class, N.
-        self.peak_force = np.zeros(len(CONTACT_CLASS_NAMES))
-        self.task_contacts: list[TaskContact] = []
+        self._class_peak = [0.0] * len(CONTACT_CLASS_NAMES)
+        self._task: list[tuple[int, int, float]] = []  # (contact index, target geom, force)
         self.task_force_by_body: dict[int, float] = {}
+        self.task_force_by_geom: dict[int, float] = {}
         self.task_force = 0.0
 
     def step(self, time: float) -> None:
         """Classify this step's contacts and update the contact events."""
-        model, data = self.model, self.data
-        self.task_contacts = []
-        self.task_force_by_body = {}
-        self.task_force = 0.0
+        data = self.data
+        rows = ()
+        if data.ncon:
+            contact = data.contact
+            geoms = contact.geom
+            rows = self._plans.get(geoms.tobytes())
+            if rows is None:
+                rows = self._plan(geoms)
+        if not rows:  # most steps: nothing touches but what is ignored
+            if self._task:
+                self._task, self.task_force_by_body, self.task_force_by_geom = [], {}, {}
+                self.task_force = 0.0
+            if self._open:
+                self._end_apart(time, {})
+            return
         touching: dict[tuple[int, int, int], float] = {}
-        ncon = data.ncon
-        if ncon:
-            geoms = data.contact.geom[:ncon]
-            classes = _CLASS_OF_ROLES[self.roles[geoms[:, 0]], self.roles[geoms[:, 1]]]
-            for i in np.flatnonzero(classes):
-                g1, g2 = int(geoms[i, 0]), int(geoms[i, 1])
-                mujoco.mj_contactForce(model, data, int(i), self._force)
+        by_body: dict[int, float] = {}
+        by_geom: dict[int, float] = {}
+        task: list[tuple[int, int, float]] = []
+        task_force = 0.0
+        address = contact.efc_address.tolist()
+        efc_force, elliptic = data.efc_force, self._elliptic
+        for i, key, target, body in rows:
+            if elliptic:
+                # What mj_contactForce returns as the normal force of an elliptic contact:
+                # its first row of efc_force, 0 if it has no rows.
+                a = address[i]
+                force = efc_force.item(a) if a >= 0 else 0.0
+            else:
+                mujoco.mj_contactForce(self.model, data, i, self._force)
                 force = float(self._force[0])
-                cls = int(classes[i])
-                b1, b2 = int(model.geom_bodyid[g1]), int(model.geom_bodyid[g2])
-                key = (cls, min(b1, b2), max(b1, b2))
-                touching[key] = touching.get(key, 0.0) + force
-                if cls == CONTACT_TASK:
-                    target = g1 if self.roles[g1] == ROLE_TARGET else g2
-                    body = int(model.geom_bodyid[target])
-                    self.task_force_by_body[body] = self.task_force_by_body.get(body, 0.0) + force
-                    self.task_force += force
-                    self.task_contacts.append(
-                        TaskContact(target, data.contact.pos[i].copy(), force)
-                    )
+            touching[key] = touching.get(key, 0.0) + force
+            if target >= 0:
+                by_body[body] = by_body.get(body, 0.0) + force
+                by_geom[target] = by_geom.get(target, 0.0) + force
+                task_force += force
+                task.append((i, target, force))
+        self._task, self.task_force_by_body, self.task_force_by_geom = task, by_body, by_geom
+        self.task_force = task_force
+        open_, class_peak = self._open, self._class_peak
         for key, force in touching.items():
-            if key not in self._peak:
+            interval = open_.get(key)
+            if interval is None:
                 cls, b1, b2 = key
                 self.counts[cls] += 1
                 self.log.add(
@@ -199,28 +235,75 @@ class ContactMonitor:
                     (self._body_names[b1], self._body_names[b2]),
                     force,
                 )
-                self._peak[key] = force
+                open_[key] = [force, time]
             else:
-                self._peak[key] = max(self._peak[key], force)
-            self.peak_force[key[0]] = max(self.peak_force[key[0]], force)
-            self._last_seen[key] = time
-        for key in [k for k in self._peak if k not in touching]:
-            if time - self._last_seen[key] > self.gap:
+                if force > interval[0]:
+                    interval[0] = force
+                interval[1] = time
+            if force > class_peak[key[0]]:
+                class_peak[key[0]] = force
+        if len(open_) > len(touching):
+            self._end_apart(time, touching)
+
+    def _end_apart(self, time: float, touching: dict) -> None:
+        """End the open intervals whose pair is not in ``touching`` and has been apart for
+        more than the gap."""
+        for key in [k for k in self._open if k not in touching]:
+            if time - self._open[key][1] > self.gap:
                 self._end(key)
+
+    def _plan(self, geoms: np.ndarray) -> tuple[tuple[int, tuple[int, int, int], int, int], ...]:
+        """The non-ignored contacts of geom pairs (ncon, 2), in contact order: (contact
+        index, interval key (class, lower body id, higher body id), target geom id and its
+        body id for a task contact, else -1 and -1)."""
+        rows = []
+        for i, (g1, g2) in enumerate(geoms.tolist()):
+            cls = self._class_of_geoms[g1][g2]
+            if cls == CONTACT_IGNORED:
+                continue
+            b1, b2 = self._geom_body[g1], self._geom_body[g2]
+            target = body = -1
+            if cls == CONTACT_TASK:
+                target = g1 if self._role[g1] == ROLE_TARGET else g2
+                body = self._geom_body[target]
+            rows.append((i, (cls, min(b1, b2), max(b1, b2)), target, body))
+        if len(self._plans) >= _MAX_PLANS:
+            self._plans.clear()
+        self._plans[geoms.tobytes()] = plan = tuple(rows)
+        return plan
+
+    @property
+    def task_contacts(self) -> list[TaskContact]:
+        """This step's tool-target contacts, in contact order (built when asked)."""
+        position = self.data.contact.pos
+        return [TaskContact(target, position[i].copy(), force) for i, target, force in self._task]
+
+    def task_position(self, target_geom: int) -> np.ndarray | None:
+        """This step's first contact point (3,) m on ``target_geom`` (None if untouched)."""
+        for i, target, _ in self._task:
+            if target == target_geom:
+                return self.data.contact.pos[i].copy()
+        return None
 
     def _end(self, key: tuple[int, int, int]) -> None:
         cls, b1, b2 = key
+        peak, last_seen = self._open.pop(key)
         self.log.add(
-            self._last_seen.pop(key),
+            last_seen,
             f"contact_end:{CONTACT_CLASS_NAMES[cls]}",
             (self._body_names[b1], self._body_names[b2]),
-            self._peak.pop(key),
+            peak,
         )
 
     def close(self) -> None:
         """End all open contact intervals (at the end of the episode)."""
-        for key in list(self._peak):
+        for key in list(self._open):
             self._end(key)
+
+    @property
+    def peak_force(self) -> np.ndarray:
+        """Peak normal force per class (index: ``CONTACT_*``) so far, N."""
+        return np.array(self._class_peak)
 
     @property
     def unwanted_count(self) -> int:

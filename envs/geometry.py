@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+#: Indices that take a MuJoCo quaternion (w, x, y, z) to (x, y, z, w).
+XYZW = np.array([1, 2, 3, 0])
+
 #: MuJoCo geom type -> name.
 GEOM_TYPE_NAMES = {
     int(mujoco.mjtGeom.mjGEOM_PLANE): "plane",
@@ -68,7 +71,7 @@ def scene_geometry(model: mujoco.MjModel) -> list[GeomDescription]:
                 size=model.geom_size[i].copy(),
                 rgba=model.geom_rgba[i].copy(),
                 pos=model.geom_pos[i].copy(),
-                quat=model.geom_quat[i][[1, 2, 3, 0]].copy(),
+                quat=model.geom_quat[i][XYZW],
                 collides=bool(model.geom_contype[i] or model.geom_conaffinity[i]),
             )
         )

@@ -218,7 +218,8 @@ class RailTask(composer.Task):
         """Arm at home, then at :attr:`start_q`, settled; the monitors start."""
         model, data = physics.model.ptr, physics.data.ptr
         self.arm = arm = self.place_home(model, data)
-        warning = data.warning.number
+        # MuJoCo's warning counters (mjNWARNING,): a view of the data, current at every step.
+        self._warnings = warning = data.warning.number
         self._instability_before = warning[_INSTABILITY_WARNINGS].copy()
         q = np.array(self.start_q, dtype=float)
         if self.joint_noise:
@@ -235,9 +236,9 @@ class RailTask(composer.Task):
         self.controller.reset(q, log)
         self.controller.bind(arm)
         failure = ""
-        if self._unstable(data):
+        if self._unstable():
             failure = f"unstable: {_UNSTABLE} while settling at the start pose"
-        self._warnings_seen = int(warning.sum())
+        self._warnings_seen = warning.tobytes()
         contacts = ContactMonitor(model, data, self.geom_roles(model), log)
         monitor = self.make_monitor(model, data, log, self.series_steps)
         self.state = EpisodeState(log, contacts, monitor, failure=failure)
@@ -252,8 +253,8 @@ class RailTask(composer.Task):
         mujoco.mj_forward(model, data)
         return arm
 
-    def _unstable(self, data: mujoco.MjData) -> bool:
-        return bool((data.warning.number[_INSTABILITY_WARNINGS] > self._instability_before).any())
+    def _unstable(self) -> bool:
+        return bool((self._warnings[_INSTABILITY_WARNINGS] > self._instability_before).any())
 
     def begin_period(self, action: np.ndarray, steps: int) -> None:
         """Hand ``action`` to the controller for the next ``steps`` physics steps."""
@@ -278,14 +279,16 @@ class RailTask(composer.Task):
 
     def after_substep(self, physics, random_state) -> None:
         """Score the physics step just taken (nothing once the episode has failed)."""
-        state, data = self.state, self._data
+        state = self.state
         if state.failure:
             return
         now = (state.steps + 1) * self.config.dt
-        warnings_now = int(data.warning.number.sum())
+        # The counters' bytes: cheaper than their sum, and they change whenever a counter
+        # does (also when MuJoCo's reset after a bad state leaves the sum unchanged).
+        warnings_now = self._warnings.tobytes()
         if warnings_now != self._warnings_seen:
             self._warnings_seen = warnings_now
-            if self._unstable(data):
+            if self._unstable():
                 state.failure = f"unstable: {_UNSTABLE} at t = {now:.3f} s"
                 state.log.add(now, "unstable")
                 return

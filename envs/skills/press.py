@@ -97,9 +97,9 @@ class PressTask(RailTask):
 
 class _PressMonitor(TaskMonitor):
     def __init__(self, panel: ButtonPanel, model, data, log, n_steps: int):
-        self.data, self.log = data, log
+        self.qpos, self.log = data.qpos, log
         p = panel.params
-        self.adr = np.array([model.joint(j.full_identifier).qposadr[0] for j in panel.slides])
+        self._adr = [int(model.joint(j.full_identifier).qposadr[0]) for j in panel.slides]
         self.bodies = [model.body(b.full_identifier).id for b in panel.cap_bodies]
         self.names = [model.body(b).name for b in self.bodies]
         self.detectors = [
@@ -107,28 +107,30 @@ class _PressMonitor(TaskMonitor):
         ]
         self.scores = [ButtonScore() for _ in self.bodies]
         n = len(self.bodies)
-        self.peak_travel, self.peak_force = np.zeros(n), np.zeros(n)
         self.series = {
             "button_travel": np.zeros((n_steps, n)),
             "button_force": np.zeros((n_steps, n)),
         }
+        self._travel, self._force = self.series["button_travel"], self.series["button_force"]
 
     def step(self, k, time, contacts):
-        travel = self.data.qpos[self.adr]
-        self.series["button_travel"][k] = travel
-        np.maximum(self.peak_travel, travel, out=self.peak_travel)
-        if contacts.task_force_by_body:
-            force = np.array([contacts.task_force_by_body.get(b, 0.0) for b in self.bodies])
-            self.series["button_force"][k] = force
-            np.maximum(self.peak_force, force, out=self.peak_force)
-        for i, detector in enumerate(self.detectors):
-            edge = detector.update(float(travel[i]))
+        # The step's values go straight into the series' rows (the peaks are taken from
+        # them); qpos.item gives each travel as a Python float, the cheapest read.
+        by_body = contacts.task_force_by_body
+        if by_body:
+            force = self._force[k]
+            for i, body in enumerate(self.bodies):
+                force[i] = by_body.get(body, 0.0)
+        travel, qpos = self._travel[k], self.qpos
+        for i, adr in enumerate(self._adr):
+            travel[i] = value = qpos.item(adr)
+            edge = self.detectors[i].update(value)
             if edge > 0:
                 self.scores[i].onset_times.append(time)
-                self.log.add(time, "press_onset", (self.names[i],), float(travel[i]))
+                self.log.add(time, "press_onset", (self.names[i],), value)
             elif edge < 0:
                 self.scores[i].release_times.append(time)
-                self.log.add(time, "press_release", (self.names[i],), float(travel[i]))
+                self.log.add(time, "press_release", (self.names[i],), value)
 
     def reward(self):
         in_order, last = 0, -np.inf
@@ -139,9 +141,13 @@ class _PressMonitor(TaskMonitor):
         return in_order / len(self.scores)
 
     def summary(self, motion_end):
-        for score, travel, force in zip(
-            self.scores, self.peak_travel, self.peak_force, strict=True
-        ):
+        # The largest value of each column, and 0: the running np.maximum from zeros the
+        # peaks are.  A positive maximum has one bit pattern whichever element gives it;
+        # "+ 0.0" makes a zero maximum +0.0, as np.maximum(+0.0, -0.0) gives.  The rows of
+        # steps not taken are zeros: they change neither.
+        peak_travel = self._travel.max(axis=0, initial=0.0) + 0.0
+        peak_force = self._force.max(axis=0, initial=0.0) + 0.0
+        for score, travel, force in zip(self.scores, peak_travel, peak_force, strict=True):
             score.n_presses = len(score.onset_times)
             score.peak_travel, score.peak_force = float(travel), float(force)
         firsts = [s.onset_times[0] for s in self.scores if s.onset_times]
@@ -149,8 +155,8 @@ class _PressMonitor(TaskMonitor):
         return PressSummary(
             buttons=self.scores,
             n_presses=sum(s.n_presses for s in self.scores),
-            peak_travel=float(self.peak_travel.max()),
-            peak_force=float(self.peak_force.max()),
+            peak_travel=float(peak_travel.max()),
+            peak_force=float(peak_force.max()),
             in_order=in_order,
             success=in_order,
         )

@@ -13,11 +13,13 @@ Observables: ``block_position`` (3,) m, ``block_quaternion`` (4,) xyzw, ``goal_p
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from dm_control.composer.observation import observable
 
+from envs.geometry import XYZW
 from envs.props import Block, BlockParams
 from envs.skill import ReportColumn, SignalPlot, Skill, register
 from envs.tasks import RailTask, TaskMonitor
@@ -108,7 +110,8 @@ class _PushMonitor(TaskMonitor):
     def __init__(self, block: Block, model, data, n_steps: int):
         self.data, self.block = data, block
         self.body = model.body(block.body.full_identifier).id
-        self.start = data.xpos[self.body].copy()
+        self.pos, self.quat = data.xpos[self.body], data.xquat[self.body]  # views, (3,), (4,)
+        self.start = self.pos.copy()
         self.last = self.start.copy()
         self.last_touch = -np.inf
         self.moved_without_tool = 0.0
@@ -118,19 +121,23 @@ class _PushMonitor(TaskMonitor):
             "block_quat": np.zeros((n_steps, 4)),
             "block_force": np.zeros(n_steps),
         }
+        self._pos, self._quat = self.series["block_pos"], self.series["block_quat"]
+        self._force = self.series["block_force"]
 
     def step(self, k, time, contacts):
-        pos = self.data.xpos[self.body]
+        pos = self.pos
         force = contacts.task_force_by_body.get(self.body, 0.0)
         if force > 0.0:
             self.last_touch = time
         elif time - self.last_touch > self.GLIDE:
-            self.moved_without_tool += float(np.linalg.norm(pos[:2] - self.last[:2]))
+            # np.linalg.norm's own sum for a vector, without its overhead: same bits.
+            delta = pos[:2] - self.last[:2]
+            self.moved_without_tool += math.sqrt(delta.dot(delta))
         self.peak_force = max(self.peak_force, force)
-        self.last = pos.copy()
-        self.series["block_pos"][k] = pos
-        self.series["block_quat"][k] = self.data.xquat[self.body][[1, 2, 3, 0]]
-        self.series["block_force"][k] = force
+        self.last[:] = pos
+        self._pos[k] = pos
+        self.quat.take(XYZW, out=self._quat[k], mode="clip")  # unbuffered; valid indices
+        self._force[k] = force
 
     def _now(self) -> PushSummary:
         """The scores of the block where it is now."""

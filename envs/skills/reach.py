@@ -9,6 +9,7 @@ Series: ``target_distance`` (S,) m, tool tip to target centre.  Observables:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,19 +69,22 @@ class ReachTask(RailTask):
 
 class _ReachMonitor(TaskMonitor):
     def __init__(self, target: TargetRegion, tip: int, model, data, log, n_steps: int):
-        self.data, self.log, self.tip = data, log, tip
+        self.tip, self.log = data.site_xpos[tip], log  # a view, (3,) m
         self.dt = model.opt.timestep
         self.centre, self.radius = target.centre, target.radius
         self.inside = False
         self.summary_ = ReachSummary()
         self.series = {"target_distance": np.zeros(n_steps)}
+        self._distance = self.series["target_distance"]
 
     def step(self, k, time, contacts):
-        dist = float(np.linalg.norm(self.data.site_xpos[self.tip] - self.centre))
+        # np.linalg.norm's own sum for a vector, without its overhead: same bits.
+        offset = self.tip - self.centre
+        dist = math.sqrt(offset.dot(offset))
         s = self.summary_
         s.closest_approach = min(s.closest_approach, dist)
         s.final_distance = dist
-        self.series["target_distance"][k] = dist
+        self._distance[k] = dist
         inside = dist <= self.radius
         if inside:
             s.time_within += self.dt

@@ -95,18 +95,21 @@ class _WriteMonitor(TaskMonitor):
         self.peak_force = 0.0
         self.on = False
         self.series = {"pen_force": np.zeros(n_steps), "pen_compression": np.zeros(n_steps)}
+        self._force, self._compression = self.series["pen_force"], self.series["pen_compression"]
 
     def step(self, k, time, contacts):
-        on_board = [c for c in contacts.task_contacts if c.target_geom == self.board]
-        force = sum(c.force for c in on_board)
+        force = contacts.task_force_by_geom.get(self.board)
+        on_board = force is not None
         if on_board:  # one ink point per step
-            self.points.append(on_board[0].position)
+            self.points.append(contacts.task_position(self.board))
             self.times.append(time)
+        else:
+            force = 0.0
         self.peak_force = max(self.peak_force, force)
-        self.series["pen_force"][k] = force
-        self.series["pen_compression"][k] = self.data.qpos[self.pen_adr]
-        if bool(on_board) != self.on:
-            self.on = bool(on_board)
+        self._force[k] = force
+        self._compression[k] = self.data.qpos[self.pen_adr]
+        if on_board != self.on:
+            self.on = on_board
             self.log.add(time, "pen_down" if self.on else "pen_up", ("pen", "board"), force)
 
     def reward(self):

@@ -16,6 +16,10 @@ def _ms(seconds: float | None) -> str:
     return "" if seconds is None else f"{1e3 * seconds:.2f}"
 
 
+def _ratio(value: float | None) -> str:
+    return "" if value is None else f"{value:.3f}"
+
+
 def _fit_section(report: dict) -> str:
     lines = [
         "## `python -m experiments.bench fit`",
@@ -61,20 +65,32 @@ def _sim_section(report: dict) -> str:
         "one RAIL "
         f"{episode['skill']} episode (user {episode['user']}, demonstration {episode['index']}, "
         f"{episode['mode']} mode) on one core. Real-time factor = simulated time / wall time "
-        f"(target {report['target_rtf']:g}); per-step costs in microseconds.",
+        f"(target {report['target_rtf']:g}); per-step costs in microseconds; `of physics`: the "
+        "loop's real-time factor over that of the physics alone (below).",
         "",
         "| IK period (steps) | IK rate (Hz) | real-time factor (loop) | (episode) | IK per solve "
-        "(us) | physics per step (us) | monitors per step (us) | tracking RMS (mm) | success |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "(us) | physics per step (us) | monitors per step (us) | of physics | tracking RMS (mm) "
+        "| success |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in report["rows"]:
         default = " (default)" if row["ik_period"] == report["default_ik_period"] else ""
         lines.append(
             f"| {row['ik_period']}{default} | {row['ik_rate_hz']:g} | {row['rtf_loop']:.1f} | "
             f"{row['rtf_episode']:.1f} | {1e6 * row['ik_per_solve_s']:.0f} | "
-            f"{1e6 * row['physics_per_step_s']:.0f} | {1e6 * row['monitors_per_step_s']:.0f} | "
-            f"{1e3 * row['tracking_rms_m']:.2f} | {row['success']} |"
+            f"{1e6 * row['physics_per_step_s']:.1f} | {1e6 * row['monitors_per_step_s']:.1f} | "
+            f"{_ratio(row.get('loop_over_physics_only'))} | {1e3 * row['tracking_rms_m']:.2f} | "
+            f"{row['success']} |"
         )
+    physics = report.get("physics_only")  # absent from a sim.json of before it was measured
+    if physics:
+        lines += [
+            "",
+            f"Physics only: the default episode's {physics['steps']} steps from its start state, "
+            "its servo targets replayed through `mj_step` alone (ending in the episode's final "
+            f"state): {1e6 * physics['per_step_s']:.1f} us per step, {physics['rtf']:.1f}x real "
+            "time.",
+        ]
     return "\n".join(lines)
 
 

@@ -10,7 +10,12 @@ Each figure is the minimum over ``--repeats`` runs of the same episode:
   the whole episode (scene and IK model compilation, start IK and settling included);
 * per control step: the IK (one mink QP per IK period, interpolated in between), the
   physics (one ``mj_step``) and the monitors (contacts, task scores, checks); and the
-  IK's cost per solve.
+  IK's cost per solve;
+* the physics alone: the same scene from the same start state (start IK, settle) for the
+  same number of steps, only ``mj_step`` with the servo targets (``ctrl``) the default
+  episode sent, replayed (its final state must equal the episode's, bit for bit: the same
+  physics ran); its real-time factor, and the ratio of each episode's loop and whole-episode
+  rates to it (1 would be an episode that costs no more than its physics).
 
 Target: at least 10x real time with the default settings.
 """
@@ -25,7 +30,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import mujoco
+import numpy as np
+from dm_control import mjcf
+
 from envs import EpisodeConfig, run_episode
+from envs.tasks import make_task
 from experiments.bench.report import write_readme
 from experiments.data import rail as rail_data
 from experiments.files import write_text_atomically
@@ -59,6 +69,24 @@ class Measurement:
     @property
     def ik_per_solve(self) -> float:
         return self.ik_per_step * self.ik_period
+
+
+@dataclass(frozen=True)
+class PhysicsOnly:
+    """Best of the repeats of the physics alone: ``steps`` mj_step calls of ``dt``; times in
+    s."""
+
+    steps: int
+    sim_time: float
+    wall: float
+
+    @property
+    def per_step(self) -> float:
+        return self.wall / self.steps
+
+    @property
+    def rtf(self) -> float:
+        return self.sim_time / self.wall
 
 
 def _pressing_demonstration(data_dir: Path | None, user: int, index: int):
@@ -95,14 +123,48 @@ def measure(pos, times, obj, ik_period: int, repeats: int) -> Measurement:
     return best
 
 
-def print_report(rows: list[Measurement], default_period: int) -> None:
+def measure_physics_only(pos, times, obj, repeats: int) -> PhysicsOnly:
+    """Replay the default dynamic press episode's ``ctrl`` through ``mj_step`` alone,
+    ``repeats`` times from its start state; keep the fastest.
+
+    Raises RuntimeError if a replay does not end in the episode's final state (qpos, qvel).
+    """
+    config = EpisodeConfig(record=False)
+    ctrl, final = [], []
+
+    def keep(t, model, data) -> None:
+        ctrl.append(data.ctrl.copy())
+        final[:] = [data.qpos.copy(), data.qvel.copy()]
+
+    result = run_episode("press", pos, obj, demo_times=times, config=config, recorder=keep)
+    if not result.completed:
+        raise RuntimeError(f"the benchmark episode failed: {result.reason}")
+    ctrl = np.array(ctrl)  # (steps, nu): the servo targets of each step
+    task = make_task("press", obj, config=config)
+    task.start_q, task.series_steps = result.start.q, len(ctrl)
+    best = np.inf
+    for _ in range(repeats):
+        physics = mjcf.Physics.from_mjcf_model(task.root_entity.mjcf_model)
+        task.initialize_episode(physics, np.random.RandomState(0))  # start pose, settled
+        model, data = physics.model.ptr, physics.data.ptr
+        start = time.perf_counter()
+        for step_ctrl in ctrl:
+            data.ctrl[:] = step_ctrl
+            mujoco.mj_step(model, data)
+        best = min(best, time.perf_counter() - start)
+        if not (np.array_equal(data.qpos, final[0]) and np.array_equal(data.qvel, final[1])):
+            raise RuntimeError("the replayed physics did not end in the episode's final state")
+    return PhysicsOnly(steps=len(ctrl), sim_time=len(ctrl) * config.dt, wall=best)
+
+
+def print_report(rows: list[Measurement], default_period: int, physics: PhysicsOnly) -> None:
     print(
         f"\nDynamic press episode ({rows[0].sim_time:.2f} s simulated, 2 ms steps), "
         "best of the repeats, one core"
     )
     print(
         f"{'IK rate':>10} {'RTF loop':>9} {'RTF all':>8} {'IK/solve':>9} {'IK/step':>8} "
-        f"{'physics':>8} {'monitors':>9} {'rms mm':>7} {'pressed':>8}"
+        f"{'physics':>8} {'monitors':>9} {'loop/phys':>10} {'rms mm':>7} {'pressed':>8}"
     )
     for m in rows:
         rate = 1.0 / (m.ik_period * EpisodeConfig().dt)
@@ -110,7 +172,8 @@ def print_report(rows: list[Measurement], default_period: int) -> None:
         print(
             f"{label:>10} {m.rtf_loop:>8.1f}x {m.rtf_episode:>7.1f}x "
             f"{m.ik_per_solve * 1e6:>7.0f}us {m.ik_per_step * 1e6:>6.0f}us "
-            f"{m.physics_per_step * 1e6:>6.0f}us {m.monitors_per_step * 1e6:>7.0f}us "
+            f"{m.physics_per_step * 1e6:>6.1f}us {m.monitors_per_step * 1e6:>7.1f}us "
+            f"{m.rtf_loop / physics.rtf:>10.3f} "
             f"{m.tracking_rms * 1e3:>7.3f} {'yes' if m.success else 'no':>8}"
         )
     default = next(m for m in rows if m.ik_period == default_period)
@@ -118,6 +181,12 @@ def print_report(rows: list[Measurement], default_period: int) -> None:
     print(
         f"* default (IK every {default_period} control steps): {default.rtf_episode:.1f}x real "
         f"time for the whole episode, target {TARGET_RTF:.0f}x {verdict}"
+    )
+    print(
+        f"Physics only (the default episode's {physics.steps} steps, its ctrl replayed through "
+        f"mj_step): {physics.per_step * 1e6:.1f}us per step, {physics.rtf:.1f}x real time; "
+        f"the default episode runs at {default.rtf_loop / physics.rtf:.3f} of that rate "
+        f"(loop), {default.rtf_episode / physics.rtf:.3f} (whole episode)"
     )
 
 
@@ -139,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
     periods = sorted({1, 2, default_period})
     run_episode("press", pos, obj, demo_times=times, config=EpisodeConfig(record=False))  # warm-up
     rows = [measure(pos, times, obj, period, args.repeats) for period in periods]
-    print_report(rows, default_period)
+    physics = measure_physics_only(pos, times, obj, args.repeats)
+    print_report(rows, default_period, physics)
     report = {
         "machine": {
             "python": platform.python_version(),
@@ -151,6 +221,13 @@ def main(argv: list[str] | None = None) -> int:
         "episode": {"skill": "PRESSING", "user": args.user, "index": args.index, "mode": "dynamic"},
         "target_rtf": TARGET_RTF,
         "default_ik_period": default_period,
+        "physics_only": {
+            "steps": physics.steps,
+            "sim_time_s": physics.sim_time,
+            "wall_s": physics.wall,
+            "per_step_s": physics.per_step,
+            "rtf": physics.rtf,
+        },
         "rows": [
             {
                 "ik_period": m.ik_period,
@@ -162,6 +239,8 @@ def main(argv: list[str] | None = None) -> int:
                 "ik_per_step_s": m.ik_per_step,
                 "physics_per_step_s": m.physics_per_step,
                 "monitors_per_step_s": m.monitors_per_step,
+                "loop_over_physics_only": m.rtf_loop / physics.rtf,
+                "episode_over_physics_only": m.rtf_episode / physics.rtf,
                 "tracking_rms_m": m.tracking_rms,
                 "success": m.success,
             }

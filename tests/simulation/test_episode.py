@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -154,6 +155,23 @@ def test_an_unstable_simulation_ends_the_episode_with_a_reason():
     result = run_task(PressTask(BUTTON_POSE), trajectory, recorder=blow_up)
     assert result.reason.startswith("unstable:") and result.steps == 250
     assert [e.kind for e in result.events][-1] == "unstable"
+
+
+def test_an_instability_after_another_warning_ends_the_episode():
+    # MuJoCo's reset after a bad state zeroes every warning counter, then counts the one bad
+    # state: with one warning before, the counters' sum does not change, the counters do.
+    task = PressTask(BUTTON_POSE)
+    path = _vertical(task.panel.cap_tops[1], 0.005)
+    trajectory = time_parametrize(path, np.linspace(0, 1.5, 20), EpisodeConfig())
+
+    def warn_then_blow_up(time, model, data):
+        if abs(time - 0.2) < 1e-9:
+            data.warning.number[int(mujoco.mjtWarning.mjWARN_CONTACTFULL)] += 1
+        if time >= 0.5:
+            data.qvel[:] = np.inf
+
+    result = run_task(task, trajectory, recorder=warn_then_blow_up)
+    assert result.reason.startswith("unstable:") and result.steps == 250
 
 
 def test_an_unexpected_error_is_reported_not_raised():

@@ -79,3 +79,44 @@ def test_contact_monitor_rejects_a_wrong_role_array():
     model = mujoco.MjModel.from_xml_string(BALL_ON_FLOOR)
     with pytest.raises(ValueError, match="geom_roles must have shape"):
         ContactMonitor(model, mujoco.MjData(model), np.zeros(3), EventLog())
+
+
+BALLS_ON_FLOOR = """
+<mujoco><option timestep="0.002" cone="{cone}"/>
+<default><geom condim="{condim}" margin="0.01" gap="0.01"/></default><worldbody>
+  <geom name="floor" type="plane" size="2 2 0.1"/>
+  <body pos="0 0 0.049"><freejoint/><geom type="sphere" size="0.05" mass="1"/></body>
+  <body pos="0.3 0 0.1"><freejoint/><geom type="sphere" size="0.05" mass="1"/></body>
+  <body pos="0.6 0 0.3"><freejoint/><geom type="box" size="0.05 0.05 0.05" mass="1"/></body>
+</worldbody></mujoco>"""
+
+
+@pytest.mark.parametrize("cone", ["elliptic", "pyramidal"])
+@pytest.mark.parametrize("condim", [1, 3, 6])
+def test_contact_monitor_forces_are_the_normal_forces_of_mj_contact_force(cone, condim):
+    # Bodies resting and bouncing on the floor (the target); a contact within the margin
+    # but outside the gap has no constraint rows: zero force.
+    model = mujoco.MjModel.from_xml_string(BALLS_ON_FLOOR.format(cone=cone, condim=condim))
+    data = mujoco.MjData(model)
+    monitor = ContactMonitor(model, data, np.array([ROLE_TARGET] + [ROLE_WORKING] * 3), EventLog())
+    result, rowless = np.zeros(6), 0
+    for _ in range(400):
+        mujoco.mj_step(model, data)
+        monitor.step(data.time)
+        forces = []
+        for i in range(data.ncon):
+            mujoco.mj_contactForce(model, data, i, result)
+            forces.append(float(result[0]))
+        rowless += int(np.count_nonzero(data.contact.efc_address < 0))
+        total = 0.0
+        for force in forces:
+            total += force
+        # Exactly mj_contactForce's normals, summed in contact order.
+        assert [c.force for c in monitor.task_contacts] == forces
+        assert monitor.task_force == total == sum(monitor.task_force_by_geom.values())
+        if forces:
+            assert monitor.task_force_by_body[0] == total
+            assert np.array_equal(monitor.task_position(0), data.contact.pos[0])
+        else:
+            assert monitor.task_position(0) is None
+    assert rowless > 0
