@@ -35,6 +35,7 @@ from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import threadpoolctl
 from tqdm import tqdm
 
 log = logging.getLogger(__name__)
@@ -88,11 +89,23 @@ def _die_with_parent(parent_pid: int) -> None:
         os._exit(1)
 
 
+def single_blas_thread() -> None:
+    """Limit BLAS (OpenBLAS, MKL...) to one thread in this process, for good.
+
+    Called by every job and every worker. The workers already fill the cores, and BLAS threads
+    competing for them spin: an MCCB fit of the RAIL reach skill took 67 s instead of 5 s with
+    two workers on two cores. And a multi-threaded BLAS rounds differently with the number of
+    threads (MCCB's LASA results moved by 1e-6 between 1 and 2), so results would depend on
+    the machine's core count; with one thread they do not."""
+    threadpoolctl.threadpool_limits(1)
+
+
 def _worker_main(function: Callable, connection, parent_pid: int) -> None:
     """A worker's loop: receive ``(index, task)``, send ``(index, ok, result or reason)``."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     _die_with_parent(parent_pid)
+    single_blas_thread()
     while True:
         try:
             message = connection.recv()

@@ -55,7 +55,7 @@ from tqdm import tqdm
 from experiments.cli import HelpFormatter, expect_truncated_em, parse_names
 from experiments.code_version import code_version
 from experiments.data import mccb_reference
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks
+from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks, single_blas_thread
 from experiments.files import write_csv_atomically
 from experiments.fit_summary import FIT_COLUMNS, fit_summary
 from experiments.lasa_report import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
@@ -516,6 +516,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     expect_truncated_em()
+    single_blas_thread()
     try:
         try:
             if argv[:1] == ["mccb-check"]:

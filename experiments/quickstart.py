@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.cli import HelpFormatter, expect_truncated_em
+from experiments.executor import single_blas_thread
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
 from mcelmap.metrics import frechet  # noqa: E402
@@ -31,6 +32,7 @@ METHODS = {
 
 def main(argv: list[str] | None = None) -> int:
     expect_truncated_em()
+    single_blas_thread()
     parser = argparse.ArgumentParser(prog="python -m experiments.quickstart",
                                      description=__doc__.splitlines()[0],
                                      formatter_class=HelpFormatter)  # fmt: skip

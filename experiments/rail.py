@@ -82,7 +82,12 @@ from experiments.episodes import (
     plot_data_path,
     run_episodes,
 )
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, local_executor
+from experiments.executor import (
+    INTERRUPT_EXIT_STATUS,
+    Interrupted,
+    local_executor,
+    single_blas_thread,
+)
 from experiments.outputs import (
     OutputError,
     check_output_dir,
@@ -589,6 +594,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     expect_truncated_em()
+    single_blas_thread()
     if not argv or argv[0] not in (*COMMANDS, "-h", "--help"):
         argv = ["run", *argv]
     if argv[0] in ("download", "summary", "-h", "--help"):

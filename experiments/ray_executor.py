@@ -26,12 +26,18 @@ from collections.abc import Callable, Sequence
 
 from tqdm import tqdm
 
-from experiments.executor import Executor, Interrupted
+from experiments.executor import Executor, Interrupted, single_blas_thread
 
 log = logging.getLogger(__name__)
 
 #: Tasks in flight per cluster CPU: enough to keep every worker busy between two results.
 IN_FLIGHT_PER_CPU = 2
+
+
+def _one_blas_thread(function: Callable, task):
+    """``function(task)`` with one BLAS thread, as the local workers run it."""
+    single_blas_thread()
+    return function(task)
 
 
 class RayUnavailable(RuntimeError):
@@ -82,7 +88,7 @@ def run_tasks_on_ray(
     ray = import_ray()
     connected_here = not ray.is_initialized()
     cpus = connect(address, num_cpus)
-    remote = ray.remote(num_cpus=1, max_retries=0)(function)
+    remote = ray.remote(num_cpus=1, max_retries=0)(_one_blas_thread)
     pending: dict = {}  # object ref -> task index
     submitted = finished = 0
     stop: list[str] = []
@@ -97,7 +103,7 @@ def run_tasks_on_ray(
     try:
         while (submitted < len(tasks) or pending) and not stop:
             while submitted < len(tasks) and len(pending) < IN_FLIGHT_PER_CPU * cpus:
-                pending[remote.remote(tasks[submitted])] = submitted
+                pending[remote.remote(function, tasks[submitted])] = submitted
                 submitted += 1
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=0.5)
             for ref in ready:

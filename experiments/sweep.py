@@ -68,6 +68,7 @@ from experiments.executor import (
     Interrupted,
     local_executor,
     run_tasks,
+    single_blas_thread,
 )
 from experiments.files import write_text_atomically
 from experiments.provenance import command_line, write_run_info
@@ -427,6 +428,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         executor, name = local_executor(args.jobs), f"{args.jobs} local processes"
     expect_truncated_em()
+    single_blas_thread()
     return run_sweep(sweep, executor, name, args.force, argv, args.jobs)
 
 

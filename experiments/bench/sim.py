@@ -41,7 +41,9 @@ from experiments.data import rail as rail_data
 from experiments.files import write_text_atomically
 from experiments.provenance import provenance
 
-TARGET_RTF = 10.0
+#: The real-time factor a whole default episode must reach on one core (issue 13: 60x, at
+#: unchanged tracking accuracy; it was 10x before).
+TARGET_RTF = 60.0
 
 
 @dataclass(frozen=True)
