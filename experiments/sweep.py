@@ -429,7 +429,11 @@ def main(argv: list[str] | None = None) -> int:
         executor, name = local_executor(args.jobs), f"{args.jobs} local processes"
     expect_truncated_em()
     single_blas_thread()
-    return run_sweep(sweep, executor, name, args.force, argv, args.jobs)
+    try:
+        return run_sweep(sweep, executor, name, args.force, argv, args.jobs)
+    except ConnectionError as exc:  # the Ray cluster refused or dropped the connection
+        raise fail(f"--executor ray: {str(exc).splitlines()[0]} (a cluster with token "
+                   "authentication needs RAY_AUTH_MODE=token and its token here too)") from None
 
 
 if __name__ == "__main__":
