@@ -17,10 +17,10 @@ result does not use.  Steps of :func:`run_task`:
    ``mj_step`` on position servos with velocity feed-forward; ``mode="kinematic"``: the arm
    placed on the reference, ``mj_forward``, nothing else moves: for tracking checks only)
    and the task scores it (``after_substep``: instability, contacts, the skill's monitor).
-   Measured on RAIL demonstrations: IK every step runs a press episode at about 14x real
-   time on one core, every 4th step at about 30x (``python -m experiments.bench sim``); the
-   kinematic RMS tracking error grows from 0.2 um to 4 um, the dynamic one (0.2..0.6 mm,
-   servo lag) does not change.
+   Measured on RAIL demonstrations (``python -m experiments.bench sim``, figures in
+   reports/bench/README.md): IK every 4th step runs a press episode about twice as fast as IK
+   every step; the kinematic RMS tracking error grows from 0.2 um to 4 um, the dynamic one
+   (0.2..0.6 mm, servo lag) does not change.
 3. :class:`_Record`: the tool tip at every step, for the tracking error (actual tip vs
    the path's target, m, taken after the loop) and, with ``EpisodeConfig.record``, the
    :class:`TimeSeries`.
