@@ -71,6 +71,7 @@ from experiments.executor import (
     single_blas_thread,
 )
 from experiments.files import write_text_atomically
+from experiments.outputs import OutputError, check_output_dir
 from experiments.provenance import command_line, write_run_info
 from experiments.rail import GROUPINGS, MODES, ORIENTATIONS, JobOptions
 from experiments.rail import plan_episodes as plan_rail_episodes
@@ -110,6 +111,10 @@ def sweep_file(text: str) -> Path:
 
 class SweepFileError(ValueError):
     """A sweep file that cannot be read or holds a bad key or value."""
+
+
+class PlanningError(RuntimeError):
+    """A (skill, seed) of a sweep could not be planned (its data, a fit)."""
 
 
 @dataclass(frozen=True)
@@ -260,7 +265,7 @@ def plan(sweep: Sweep, data_dir: Path, jobs: int) -> tuple[list[EpisodeSpec], di
               desc="planning (fits)")  # fmt: skip
     if failures:
         index, reason = min(failures.items())
-        raise RuntimeError(f"planning {work[index][1]}, seed {work[index][2]} failed: {reason}")
+        raise PlanningError(f"planning {work[index][1]}, seed {work[index][2]} failed: {reason}")
     specs = [spec for i in range(len(work)) for spec in planned[i][0]]
     fits = {(skill, seed): planned[i][1] for i, (_, skill, seed, _) in enumerate(work)}
     return specs, fits
@@ -413,6 +418,10 @@ def main(argv: list[str] | None = None) -> int:
         raise fail(str(exc)) from None
     if args.out is not None:
         sweep = dataclasses.replace(sweep, out=args.out)
+    try:
+        check_output_dir(sweep.out, "--out" if args.out is not None else f"{sweep.path}: out")
+    except OutputError as exc:
+        raise fail(str(exc)) from None
     if args.executor == "ray":
         from experiments.ray_executor import RayUnavailable, import_ray, ray_executor
 
@@ -434,6 +443,8 @@ def main(argv: list[str] | None = None) -> int:
     except ConnectionError as exc:  # the Ray cluster refused or dropped the connection
         raise fail(f"--executor ray: {str(exc).splitlines()[0]} (a cluster with token "
                    "authentication needs RAY_AUTH_MODE=token and its token here too)") from None
+    except PlanningError as exc:
+        raise fail(str(exc)) from None
 
 
 if __name__ == "__main__":

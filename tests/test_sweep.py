@@ -60,6 +60,21 @@ def test_a_missing_file_and_bad_flags(tmp_path, capsys):
     assert "--address needs --executor ray" in capsys.readouterr().err
 
 
+@needs_data
+def test_a_user_without_data_and_an_unwritable_out_are_one_line(tmp_path, capsys):
+    path = tmp_path / "users.toml"
+    path.write_text(f"skills = ['reach']\nmethods = ['cartesian']\nusers = [99]\n"
+                    f"data_dir = '{DATA}'\n")  # fmt: skip
+    with pytest.raises(SystemExit):
+        sweep.main([str(path), "--out", str(tmp_path / "out"), "--jobs", "1"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: planning reach, seed 0 failed:") and "99" in err[-1]
+    (tmp_path / "file").write_text("")
+    with pytest.raises(SystemExit):
+        sweep.main([str(path), "--out", str(tmp_path / "file" / "out")])
+    assert "--out" in capsys.readouterr().err
+
+
 def test_a_grid_expands_into_one_method_per_combination(tmp_path):
     path = tmp_path / "grid.toml"
     path.write_text("methods = ['mc-elmap']\n[grid.cartesian]\nstretch_gain = [0.1, 1.0]\n"
