@@ -146,7 +146,7 @@ def test_an_interrupted_sweep_keeps_its_rows_and_resumes(tmp_path):
     path.write_text('skills = ["reach"]\nmethods = ["cartesian", "mc-elmap"]\n'
                     f"users = [1, 2]\ndata_dir = '{DATA}'\n")  # fmt: skip
     argv = [sys.executable, "-m", "experiments.sweep", str(path), "--out", str(out), "--jobs", "2"]
-    job = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    job = subprocess.Popen(argv, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)  # fmt: skip
     results = out / "results.csv"
     deadline = time.monotonic() + 120
@@ -158,7 +158,7 @@ def test_an_interrupted_sweep_keeps_its_rows_and_resumes(tmp_path):
     assert job.returncode == 130 and "Resume with:" in err
     kept = _rows(results)
     assert 1 <= len(kept) < 24
-    rerun = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    rerun = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     assert f"({len(kept)} already done); running {24 - len(kept)}" in rerun.stderr
     assert len(_rows(results)) == 24
@@ -173,7 +173,7 @@ def test_ray_gives_the_rows_of_the_process_pool(tmp_path):
     assert sweep.main([str(path), "--out", str(tmp_path / "local"), "--jobs", "2"]) == 0
     argv = [sys.executable, "-m", "experiments.sweep", str(path), "--out", str(tmp_path / "ray"),
             "--executor", "ray", "--jobs", "2"]  # fmt: skip
-    ray_run = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    ray_run = subprocess.run(argv, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert ray_run.returncode == 0, ray_run.stderr
     assert "on Ray at local (2 CPUs)" in ray_run.stderr
     _same_rows(_rows(tmp_path / "local/results.csv"), _rows(tmp_path / "ray/results.csv"))
