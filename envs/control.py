@@ -72,7 +72,6 @@ class Controller:
 
     def __init__(self, config: EpisodeConfig) -> None:
         self.config = config
-        self.log: EventLog = EventLog()
         self.reset(np.zeros(6), EventLog())
 
     def reset(self, q: np.ndarray, log: EventLog) -> None:
@@ -80,7 +79,6 @@ class Controller:
         self.log = log
         self.q_from = np.array(q, dtype=float)
         self.v_ref = np.zeros(6)
-        self.period_steps = 1
         self.ik_failures = self.joint_limit_hits = 0
         self.failure = ""
         self.solved = True
@@ -143,7 +141,6 @@ class PoseController(Controller):
         cfg, tracker = self.config, self.tracker
         position, quat = action[:3], action[3:7]
         self.q_from[:] = tracker.q
-        self.period_steps = steps
         try:
             self.v_ref = tracker.step(position, quat, dt=steps * cfg.dt)
         except mink.NoSolutionFound as exc:
@@ -181,7 +178,6 @@ class JointController(Controller):
     def begin_period(self, action, steps, now) -> None:
         target = np.asarray(action, dtype=float)[:6]
         self.q_from = self._target
-        self.period_steps = steps
         self.v_ref = (target - self.q_from) / (steps * self.config.dt)
         self._target = target.copy()
 

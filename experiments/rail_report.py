@@ -188,24 +188,28 @@ def summary_table(outcomes: list[EpisodeOutcome], skill: Skill) -> str:
 PANEL_COLUMNS = 4
 
 
-def _figure_title(fig, title: str, bottom: float = 0.0, grid: bool = False) -> None:
-    """A title wrapped to the figure's width, and the panels laid out below it (``bottom``:
-    the fraction of the height kept for a legend, or for a grid any value > 0): by
-    ``tight_layout``, or for a ``grid`` of :func:`_panel_grid` panels (whose titles are two
-    lines) by fixed margins, as tight_layout costs about 0.15 s per panel (7 s for the 48
-    panels of a RAIL report's three grids)."""
-    width_chars = max(30, int(fig.get_figwidth() * 11))
-    lines = textwrap.wrap(title, width_chars)
-    if not grid:
-        fig.suptitle("\n".join(lines), fontsize=9)
-        fig.tight_layout(rect=(0, bottom, 1, 1))  # tight_layout leaves room for the suptitle
-        return
+def _wrapped_title(fig, title: str) -> list[str]:
+    """The title's lines, wrapped to the figure's width."""
+    return textwrap.wrap(title, max(30, int(fig.get_figwidth() * 11)))
+
+
+def _figure_title(fig, title: str) -> None:
+    """A wrapped title, and the axes laid out below it by ``tight_layout``."""
+    fig.suptitle("\n".join(_wrapped_title(fig, title)), fontsize=9)
+    fig.tight_layout()  # it leaves room for the suptitle
+
+
+def _grid_title(fig, title: str, legend: bool = False) -> None:
+    """A wrapped title over a :func:`_panel_grid` (panel titles of two lines), laid out by fixed
+    margins: tight_layout costs about 0.15 s per panel (7 s for the 48 panels of a RAIL
+    report's three grids). ``legend``: keep room under the panels for a figure legend."""
+    lines = _wrapped_title(fig, title)
     height = fig.get_figheight()  # inches: the title 0.1 in from the top, then the panels'
     fig.suptitle("\n".join(lines), fontsize=9, y=1.0 - 0.1 / height, va="top")
     top = 1.0 - (0.15 + 0.18 * len(lines) + 0.45) / height  # own titles, two lines each
-    legend = 0.45 if bottom else 0.0  # inches under the panels for a figure legend
-    fig.subplots_adjust(left=0.06, right=0.98, bottom=(0.55 + legend) / height, top=top,
-                        hspace=0.6, wspace=0.35)  # fmt: skip
+    below = 0.55 + (0.45 if legend else 0.0)  # inches: tick labels, the legend
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=below / height, top=top, hspace=0.6,
+                        wspace=0.35)  # fmt: skip
 
 
 def _joined(curves: list[np.ndarray]) -> np.ndarray:
@@ -262,8 +266,8 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
         plt.Line2D([], [], color="tab:blue", label="reproduction (planned)"),
         plt.Line2D([], [], color="tab:red", ls=":", label="tool tip (executed)"),
     ]
-    _figure_title(fig, "Learned demonstrations, planned reproductions and the executed tool-tip "
-                  "path (robot base frame)", bottom=0.05, grid=True)  # fmt: skip
+    _grid_title(fig, "Learned demonstrations, planned reproductions and the executed tool-tip "
+                "path (robot base frame)", legend=True)  # fmt: skip
     fig.legend(handles=handles, loc="lower center", ncol=3)
     fig.savefig(path, dpi=90)
     plt.close(fig)
@@ -303,7 +307,7 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
-    _figure_title(fig, signal.title, grid=True)
+    _grid_title(fig, signal.title)
     fig.savefig(path, dpi=90)
     plt.close(fig)
 
@@ -363,7 +367,7 @@ def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
         plt.Line2D([], [], color="0.8", label="test demonstration"),
         plt.Line2D([], [], color="tab:red", marker=".", ls="none", label="ink (pen on board)"),
     ]
-    _figure_title(fig, "Ink traces on the board (seen from above)", bottom=0.05, grid=True)
+    _grid_title(fig, "Ink traces on the board (seen from above)", legend=True)
     fig.legend(handles=handles, loc="lower center", ncol=2)
     fig.savefig(path, dpi=90)
     plt.close(fig)

@@ -167,7 +167,6 @@ def test_an_interrupted_sweep_keeps_its_rows_and_resumes(tmp_path):
 @needs_data
 @pytest.mark.slow
 def test_ray_gives_the_rows_of_the_process_pool(tmp_path):
-    pytest.importorskip("ray")
     path = tmp_path / "small.toml"
     path.write_text(SMALL + f"data_dir = '{DATA}'\n")
     assert sweep.main([str(path), "--out", str(tmp_path / "local"), "--jobs", "2"]) == 0

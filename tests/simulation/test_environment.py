@@ -94,7 +94,7 @@ def test_the_path_follower_presses_both_buttons_as_an_agent_in_the_environment(d
 
 
 def test_gymnasium_wrapper():
-    gym = pytest.importorskip("envs.gym")
+    from envs import gym  # gymnasium is a dev dependency: this test does not skip
     env = gym.make("push", time_limit=0.1)
     observation, info = env.reset(seed=0)
     assert env.observation_space.contains(observation) and info == {}
