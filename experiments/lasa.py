@@ -53,15 +53,20 @@ import numpy as np
 from tqdm import tqdm
 
 from experiments.cli import HelpFormatter, expect_truncated_em, parse_names
-from experiments.code_version import code_version
 from experiments.data import mccb_reference
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, run_tasks, single_blas_thread
-from experiments.files import write_csv_atomically
-from experiments.fit_summary import FIT_COLUMNS, fit_summary
-from experiments.lasa_report import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
-from experiments.outputs import OutputError, check_output_dir, run_folder
-from experiments.provenance import command_line, write_run_info
-from experiments.results import ResultsTable
+from experiments.reporting.fit_summary import FIT_COLUMNS, fit_summary
+from experiments.reporting.lasa import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
+from experiments.running.code_version import code_version
+from experiments.running.executor import (
+    INTERRUPT_EXIT_STATUS,
+    Interrupted,
+    run_tasks,
+    single_blas_thread,
+)
+from experiments.running.files import write_csv_atomically
+from experiments.running.outputs import OutputError, check_output_dir, run_folder
+from experiments.running.provenance import command_line, write_run_info
+from experiments.running.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, PathMethod, is_plugin, make_method
 from mcelmap.errors import ConfigurationError

@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.cli import HelpFormatter, expect_truncated_em
-from experiments.executor import single_blas_thread
+from experiments.running.executor import single_blas_thread
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
 from mcelmap.metrics import frechet  # noqa: E402

@@ -34,19 +34,20 @@ item ``key=value`` belongs to the method before it; grammar in :mod:`experiments
 ``n_nodes`` parameter overrides the job's :data:`N_NODES`. results.csv gives each row's
 canonical spec (``method``, sorted keys) and its parameters as JSON (``params``).
 
-Where it writes (:mod:`experiments.outputs`): the full run (``--method all --group both``,
+Where it writes (:mod:`experiments.running.outputs`): the full run (``--method all --group both``,
 every user and placement, default settings) to ``reports/rail/<skill>``, any other to a run
 folder under ``runs/rail/``, unless ``--out``. Episodes run in worker processes
-(:mod:`experiments.executor`); each finished episode is appended to ``results.csv`` at once,
-keyed by its identity (:data:`experiments.episode_row.KEY_COLUMNS`, code version included), and
+(:mod:`experiments.running.executor`); each finished episode is appended to ``results.csv``
+at once, keyed by its identity (:data:`experiments.running.episode_row.KEY_COLUMNS`, code
+version included), and
 a rerun of the same command skips the episodes the same code finished there (``--force``
 reruns them). A crashed episode is its own row and is rerun on resume; Ctrl-C or SIGTERM
 keeps every finished row, prints the command that resumes and exits 130. ``README.md`` and
 the figures are rebuilt at the end from every row of the current code in the folder;
 ``--record PATH.rrd`` writes a Rerun recording of the episodes run (to ``PATH-2.rrd``... if
 ``PATH`` exists: an earlier run's recording is never overwritten); ``--video DIR`` renders them
-to MP4s (:mod:`experiments.video`); ``--record-episodes`` chooses which
-(:mod:`experiments.capture`).
+to MP4s (:mod:`experiments.recording.video`); ``--record-episodes`` chooses which
+(:mod:`experiments.recording.selection`).
 """
 
 from __future__ import annotations
@@ -64,7 +65,6 @@ from pathlib import Path
 import numpy as np
 
 from envs.skill import UnknownSkillError, get_skill, skill_names
-from experiments import capture
 from experiments.cli import (
     HelpFormatter,
     MethodSpec,
@@ -72,31 +72,32 @@ from experiments.cli import (
     fail,
     parse_method_specs,
 )
-from experiments.code_version import code_version
 from experiments.data import rail as rail_data
-from experiments.episode_row import KEY_COLUMNS, result_columns
-from experiments.episodes import (
+from experiments.recording import selection as capture
+from experiments.running.code_version import code_version
+from experiments.running.episode_row import KEY_COLUMNS, result_columns
+from experiments.running.episodes import (
     EpisodeOutcome,
     EpisodeSpec,
     load_outcome,
     plot_data_path,
     run_episodes,
 )
-from experiments.executor import (
+from experiments.running.executor import (
     INTERRUPT_EXIT_STATUS,
     Interrupted,
     local_executor,
     single_blas_thread,
 )
-from experiments.outputs import (
+from experiments.running.outputs import (
     OutputError,
     check_output_dir,
     check_output_file,
     free_path,
     run_folder,
 )
-from experiments.provenance import command_line, write_run_info
-from experiments.results import ResultsTable
+from experiments.running.provenance import command_line, write_run_info
+from experiments.running.results import ResultsTable
 from mcelmap import Constraint
 from mcelmap.baselines import ALL_METHODS, make_method
 from mcelmap.errors import ConfigurationError
@@ -298,7 +299,7 @@ def run_job(options: JobOptions) -> int:
                     code_version())  # fmt: skip
     recorder = None
     if options.record is not None and any(specs[i].record for i in todo):
-        from experiments.recording import RunRecorder
+        from experiments.recording.recorder import RunRecorder
 
         record = free_path(options.record)
         if record != options.record:
@@ -330,7 +331,7 @@ def run_job(options: JobOptions) -> int:
         log.warning("dropped %d rows of other code versions from %s", dropped, table.path)
     table.save(result_order)
     elapsed = time.perf_counter() - started
-    from experiments.rail_report import RunFacts, summary_table, write_report
+    from experiments.reporting.rail import RunFacts, summary_table, write_report
 
     # The report is of every row the current code made here, this run's and earlier ones'.
     current = sorted((r for r in table.rows if r["code_version"] == code_version()),
@@ -355,7 +356,7 @@ def run_job(options: JobOptions) -> int:
 
 def summarise(args: argparse.Namespace) -> int:
     """``summary``: rebuild REPORTS/README.md from REPORTS/<skill>/results.csv."""
-    from experiments.rail_report import write_index
+    from experiments.reporting.rail import write_index
 
     try:
         print(f"wrote {write_index(args.reports)}")
@@ -603,7 +604,7 @@ def main(argv: list[str] | None = None) -> int:
     options = parse_options(argv[1:])
     try:
         if options.letter:
-            from experiments.letters import run_letter
+            from experiments.protocols.letters import run_letter
 
             return run_letter(options)
         return run_job(options)

@@ -3,7 +3,7 @@
 ``python -m experiments.rebuild [--data-dir DIR] [--jobs N] [--only rail,lasa,bench,quickstart]
 [--force]``
 
-Only full runs write to ``reports/`` (:mod:`experiments.outputs`); this is the one command
+Only full runs write to ``reports/`` (:mod:`experiments.running.outputs`); this is the one command
 that runs them all. Each step is resumable like the job it runs: a step interrupted or
 rerun skips what the same code already finished there (``--force`` reruns everything). A step
 that fails is reported and the others still run; Ctrl-C stops the whole rebuild (exit 130)
@@ -23,7 +23,7 @@ import time
 
 from experiments.cli import HelpFormatter
 from experiments.data import rail as rail_data
-from experiments.executor import INTERRUPT_EXIT_STATUS
+from experiments.running.executor import INTERRUPT_EXIT_STATUS
 
 log = logging.getLogger(__name__)
 

@@ -26,11 +26,13 @@ The file (every key optional; unknown keys and bad values are one-line errors na
 Every (skill, seed) is planned as the RAIL job plans it (:func:`experiments.rail.plan_episodes`:
 the fits per training group, one episode per test demonstration), and every episode of the
 sweep goes to one executor: the local process pool (``--executor local``, the default) or the
-Ray cluster at ``--address`` (``--executor ray``; :mod:`experiments.ray_executor`), which gives
+Ray cluster at ``--address`` (``--executor ray``; :mod:`experiments.running.ray_executor`),
+which gives
 the same rows.  Rows go to ``<out>/results.csv``, keyed and resumable as the RAIL job's
-(:data:`experiments.episode_row.KEY_COLUMNS`): a rerun runs only what is missing or crashed,
+(:data:`experiments.running.episode_row.KEY_COLUMNS`): a rerun runs only what is missing or
+crashed,
 ``--force`` reruns all, Ctrl-C keeps every finished row.  Each skill's report is rebuilt in
-``<out>/<skill>/`` (:func:`experiments.rail_report.write_report`), and ``<out>/README.md``
+``<out>/<skill>/`` (:func:`experiments.reporting.rail.write_report`), and ``<out>/README.md``
 gives the success of every method on every skill and grouping, and the sweep's wall time.
 """
 
@@ -58,11 +60,14 @@ from experiments.cli import (
     format_value,
     parse_method_specs,
 )
-from experiments.code_version import code_version
 from experiments.data import rail as rail_data
-from experiments.episode_row import BASE_COLUMNS, KEY_COLUMNS
-from experiments.episodes import EpisodeSpec, load_outcome, plot_data_path, run_episodes
-from experiments.executor import (
+from experiments.rail import GROUPINGS, MODES, ORIENTATIONS, JobOptions
+from experiments.rail import plan_episodes as plan_rail_episodes
+from experiments.rail import result_order as rail_result_order
+from experiments.running.code_version import code_version
+from experiments.running.episode_row import BASE_COLUMNS, KEY_COLUMNS
+from experiments.running.episodes import EpisodeSpec, load_outcome, plot_data_path, run_episodes
+from experiments.running.executor import (
     INTERRUPT_EXIT_STATUS,
     Executor,
     Interrupted,
@@ -70,13 +75,10 @@ from experiments.executor import (
     run_tasks,
     single_blas_thread,
 )
-from experiments.files import write_text_atomically
-from experiments.outputs import OutputError, check_output_dir
-from experiments.provenance import command_line, write_run_info
-from experiments.rail import GROUPINGS, MODES, ORIENTATIONS, JobOptions
-from experiments.rail import plan_episodes as plan_rail_episodes
-from experiments.rail import result_order as rail_result_order
-from experiments.results import ResultsTable
+from experiments.running.files import write_text_atomically
+from experiments.running.outputs import OutputError, check_output_dir
+from experiments.running.provenance import command_line, write_run_info
+from experiments.running.results import ResultsTable
 from mcelmap.baselines import ALL_METHODS
 
 log = logging.getLogger(__name__)
@@ -311,7 +313,7 @@ def run_sweep(
 
 def _report_one(job: tuple) -> None:
     """One skill's report (run in a worker process)."""
-    from experiments.rail_report import write_report
+    from experiments.reporting.rail import write_report
 
     out, skill, outcomes, fits, facts = job
     (out / skill).mkdir(parents=True, exist_ok=True)
@@ -324,7 +326,7 @@ def write_reports(sweep: Sweep, table: ResultsTable, fits: dict, started: float,
     """Each skill's report in ``<out>/<skill>/`` (``jobs`` at a time) and the index
     ``<out>/README.md``; ``started`` is the sweep's ``time.perf_counter()`` at its start and
     ``times`` the seconds of its phases so far.  Returns the whole sweep's wall time, s."""
-    from experiments.rail_report import RunFacts, markdown_table, success_rows
+    from experiments.reporting.rail import RunFacts, markdown_table, success_rows
 
     command = command_line("sweep", argv)
     current = [r for r in table.rows if r["code_version"] == code_version()]
@@ -423,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
     except OutputError as exc:
         raise fail(str(exc)) from None
     if args.executor == "ray":
-        from experiments.ray_executor import RayUnavailable, import_ray, ray_executor
+        from experiments.running.ray_executor import RayUnavailable, import_ray, ray_executor
 
         address = args.address or "local"
         try:

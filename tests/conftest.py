@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-# Headless rendering (envs.render, experiments.video): before anything imports mujoco.
+# Headless rendering (envs.render, experiments.recording.video): before anything imports mujoco.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402

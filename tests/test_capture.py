@@ -6,14 +6,15 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from experiments import capture, rail
-from experiments.capture import (
+from experiments import rail
+from experiments.recording import selection as capture
+from experiments.recording.selection import (
     EpisodeSelection,
     SelectionError,
     parse_episode_selection,
     video_name,
 )
-from experiments.episodes import EpisodeSpec
+from experiments.running.episodes import EpisodeSpec
 
 
 @pytest.mark.parametrize(

@@ -1,11 +1,11 @@
-"""experiments.episodes: what an episode's recording says (event texts with units, recorded
+"""experiments.running.episodes: what an episode's recording says (event texts with units, recorded
 steps on the video's frame grid)."""
 
 import numpy as np
 import pytest
 
 from envs import Event
-from experiments.episodes import EVENT_MAGNITUDES, event_text, record_steps
+from experiments.running.episodes import EVENT_MAGNITUDES, event_text, record_steps
 
 
 @pytest.mark.parametrize(

@@ -34,9 +34,9 @@ import pytest
 
 from experiments import lasa, rail
 from experiments.data import rail as rail_data
-from experiments.executor import run_tasks
-from experiments.outputs import RUNS_DIR
-from experiments.results import ResultsTable
+from experiments.running.executor import run_tasks
+from experiments.running.outputs import RUNS_DIR
+from experiments.running.results import ResultsTable
 from mcelmap import (
     WEIGHTINGS,
     BallConstraint,

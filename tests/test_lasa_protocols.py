@@ -10,8 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import lasa, lasa_report
+from experiments import lasa
 from experiments.data import mccb_reference
+from experiments.reporting import lasa as lasa_report
 from mcelmap.baselines import make_method
 from mcelmap.lasa import load_shape, paper_constraints
 from mcelmap.metrics import dtw, frechet, resample, sse

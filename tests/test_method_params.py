@@ -9,9 +9,10 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from experiments import episode_row, episodes, rail
+from experiments import rail
 from experiments.cli import MethodSpec, format_value, parse_method_specs, parse_value
 from experiments.data import rail as rail_data
+from experiments.running import episode_row, episodes
 from mcelmap import MCElmap
 from mcelmap.baselines import ALL_METHODS, check_method_params, make_method, method_parameters
 from mcelmap.errors import ConfigurationError

@@ -13,7 +13,7 @@ from rerun.chunk import RrdReader
 from experiments import rail
 from experiments.cli import MethodSpec
 from experiments.data import rail as rail_data
-from experiments.episode_row import result_columns
+from experiments.running.episode_row import result_columns
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
@@ -258,7 +258,7 @@ def test_without_data_the_job_downloads_first_and_says_how_when_offline(
 
 
 def _outcome(group, start_group, method, config, user, success):
-    from experiments.episodes import EpisodeOutcome
+    from experiments.running.episodes import EpisodeOutcome
 
     row = {"skill": "press", "config": config, "group": group, "start_group": start_group,
            "method": method, "params": "{}", "test_user": user, "demo": config,
@@ -271,7 +271,7 @@ def _outcome(group, start_group, method, config, user, success):
 
 
 def test_report_puts_both_groupings_side_by_side(tmp_path):
-    from experiments import rail_report
+    from experiments.reporting import rail as rail_report
 
     demo = SimpleNamespace(pos=np.linspace([0.5, -0.3, 0.3], [0.7, -0.3, 0.1], 20))
     model = SimpleNamespace(weights_=[1.0, 0.0, 0.0])

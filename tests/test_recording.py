@@ -1,4 +1,4 @@
-"""experiments.recording: write synthetic episodes to an .rrd and read them back with RrdReader."""
+"""experiments.recording.recorder: synthetic episodes to an .rrd, read back with RrdReader."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 import rerun.blueprint as rrb
 from rerun.chunk import Chunk, RrdReader
 
-from experiments.recording import (
+from experiments.recording.recorder import (
     FRAME_TIMELINE,
     MAX_EPISODE_TABS,
     PATH_TOLERANCE,

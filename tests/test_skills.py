@@ -13,8 +13,8 @@ import envs
 from envs.skill import ReportColumn, SignalPlot, Skill, UnknownSkillError, get_skill, register
 from experiments import rail
 from experiments.data import rail as rail_data
-from experiments.episode_row import BASE_COLUMNS, EpisodeRow, result_columns
-from experiments.results import ResultsTable
+from experiments.running.episode_row import BASE_COLUMNS, EpisodeRow, result_columns
+from experiments.running.results import ResultsTable
 
 ROOT = Path(__file__).parents[1]
 DATA = Path(os.environ.get(rail_data.ENV_VAR, ROOT.parent / "shared/data/rail"))

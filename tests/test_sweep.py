@@ -13,7 +13,7 @@ import pytest
 
 from experiments import sweep
 from experiments.data import rail as rail_data
-from experiments.episode_row import result_columns
+from experiments.running.episode_row import result_columns
 
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 

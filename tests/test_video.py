@@ -1,4 +1,4 @@
-"""experiments.video: MP4s of episodes (PyAV), rendered in the worker; embedded in a recording."""
+"""experiments.recording.video: MP4s of episodes (PyAV), rendered in the worker, embedded."""
 
 import dataclasses
 import os
@@ -12,8 +12,8 @@ from rerun.chunk import RrdReader
 
 from envs import compile_task, make_task
 from experiments.data import rail as rail_data
-from experiments.recording import FRAME_TIMELINE, TIMELINE, RunRecorder, VideoFile
-from experiments.video import FPS, HEIGHT, WIDTH, Mp4Writer, VideoRecorder
+from experiments.recording.recorder import FRAME_TIMELINE, TIMELINE, RunRecorder, VideoFile
+from experiments.recording.video import FPS, HEIGHT, WIDTH, Mp4Writer, VideoRecorder
 
 DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
@@ -128,7 +128,7 @@ def test_a_press_episode_renders_to_thirty_frames_a_second_and_the_same_result(t
     """A RAIL press episode with --video: the MP4 has a frame every 1/30 s of the episode,
     640x360, and the episode's results are those of the run without video."""
     from experiments import rail
-    from experiments.episodes import run_spec
+    from experiments.running.episodes import run_spec
 
     options = rail.parse_options(["--skill", "press", "--users", "1", "--config", "0",
                                   "--out", str(tmp_path / "out"), "--record",

@@ -29,8 +29,8 @@ from tqdm import tqdm
 
 from experiments.bench.report import write_readme
 from experiments.cli import expect_truncated_em
-from experiments.files import write_text_atomically
-from experiments.provenance import provenance
+from experiments.running.files import write_text_atomically
+from experiments.running.provenance import provenance
 from mcelmap import MCElmap, reference
 from mcelmap.demonstrations import resample
 from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints

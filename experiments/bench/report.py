@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from experiments.files import write_text_atomically
+from experiments.running.files import write_text_atomically
 
 
 def _ms(seconds: float | None) -> str:

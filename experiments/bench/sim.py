@@ -38,8 +38,8 @@ from envs import EpisodeConfig, run_episode
 from envs.tasks import make_task
 from experiments.bench.report import write_readme
 from experiments.data import rail as rail_data
-from experiments.files import write_text_atomically
-from experiments.provenance import provenance
+from experiments.running.files import write_text_atomically
+from experiments.running.provenance import provenance
 
 #: The real-time factor a whole default episode must reach on one core (issue 13: 60x, at
 #: unchanged tracking accuracy; it was 10x before).

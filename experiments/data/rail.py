@@ -46,7 +46,7 @@ from experiments.data.download import (
     format_sha256sums,
     parse_sha256sums,
 )
-from experiments.files import write_text_atomically
+from experiments.running.files import write_text_atomically
 
 logger = logging.getLogger(__name__)
 

@@ -19,11 +19,11 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
 from envs.skill import Skill, get_skill  # noqa: E402
-from experiments.episodes import EpisodeOutcome  # noqa: E402
-from experiments.files import write_text_atomically  # noqa: E402
-from experiments.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
 from experiments.rail import ALL_STARTS  # noqa: E402
 from experiments.rail import GROUPINGS as JOB_GROUPINGS  # noqa: E402
+from experiments.reporting.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
+from experiments.running.episodes import EpisodeOutcome  # noqa: E402
+from experiments.running.files import write_text_atomically  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -31,7 +31,7 @@ class RunFacts:
     """What a report says about the run that rebuilt it.
 
     Attributes:
-        command: the command as typed (:func:`experiments.provenance.command_line`).
+        command: the command as typed (:func:`experiments.running.provenance.command_line`).
         groupings: the training groupings run (``--group``).
         jobs: worker processes; mode: "dynamic" or "kinematic".
         elapsed: wall time of the episodes run now, s; ran: how many ran now (the others

@@ -1,5 +1,5 @@
 """Run tasks as Ray tasks on a Ray cluster: the same contract as
-:func:`experiments.executor.run_tasks`.
+:func:`experiments.running.executor.run_tasks`.
 
 :func:`run_tasks_on_ray` connects to the cluster at ``address`` (``"HOST:PORT"`` of a head
 started with ``ray start --head``; ``"local"`` starts a private one on this machine with
@@ -10,7 +10,7 @@ store), and hands each result to
 whole cluster; a task that raised, or whose worker died, is ``on_crash(index, reason)``.  The
 functions run in Ray's worker processes: every worker must import this package (on another
 machine: the same version installed there).  Ctrl-C or SIGTERM cancels what is still queued
-or running and raises :class:`experiments.executor.Interrupted`, every finished task handed
+or running and raises :class:`experiments.running.executor.Interrupted`, every finished task handed
 over.
 
 Ray is optional (``pip install ".[ray]"``); without it :func:`run_tasks_on_ray` raises
@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 
 from tqdm import tqdm
 
-from experiments.executor import Executor, Interrupted, single_blas_thread
+from experiments.running.executor import Executor, Interrupted, single_blas_thread
 
 log = logging.getLogger(__name__)
 
@@ -132,7 +132,7 @@ def run_tasks_on_ray(
 
 
 def ray_executor(address: str, num_cpus: int | None = None) -> Executor:
-    """The Ray cluster at ``address`` as an :data:`experiments.executor.Executor`."""
+    """The Ray cluster at ``address`` as an :data:`experiments.running.executor.Executor`."""
 
     def execute(function, tasks, on_result, on_crash, desc) -> None:
         run_tasks_on_ray(function, tasks, address, on_result, on_crash, desc, num_cpus)

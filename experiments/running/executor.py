@@ -293,7 +293,7 @@ def run_tasks(
 
 #: What runs a job's tasks: ``executor(function, tasks, on_result, on_crash, desc)``, the
 #: contract of :func:`run_tasks` without its worker count (:func:`local_executor`,
-#: :func:`experiments.ray_executor.ray_executor`).
+#: :func:`experiments.running.ray_executor.ray_executor`).
 Executor = Callable[[Callable, Sequence, Callable[[int, object], None],
                      Callable[[int, str], None], str], None]  # fmt: skip
 

@@ -19,9 +19,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import FormatStrFormatter  # noqa: E402
 
-from experiments.figures import method_colours  # noqa: E402
-from experiments.files import write_text_atomically  # noqa: E402
-from experiments.fit_summary import FIT_COLUMNS, format_number, format_triple  # noqa: E402
+from experiments.reporting.figures import method_colours  # noqa: E402
+from experiments.reporting.fit_summary import FIT_COLUMNS, format_number, format_triple  # noqa: E402
+from experiments.running.files import write_text_atomically  # noqa: E402
 from mcelmap.lasa import load_shape  # noqa: E402
 
 PROTOCOL_DIRS = ("paper", "per-demo")

@@ -30,11 +30,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments import capture  # noqa: E402
-from experiments.code_version import code_version  # noqa: E402
 from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
-from experiments.episode_row import KEY_COLUMNS, result_columns  # noqa: E402
-from experiments.episodes import (  # noqa: E402
+from experiments.recording import selection as capture  # noqa: E402
+from experiments.running.code_version import code_version  # noqa: E402
+from experiments.running.episode_row import KEY_COLUMNS, result_columns  # noqa: E402
+from experiments.running.episodes import (  # noqa: E402
     EpisodeOutcome,
     EpisodeSpec,
     crash_row,
@@ -42,11 +42,11 @@ from experiments.episodes import (  # noqa: E402
     plot_data_path,
     run_episodes,
 )
-from experiments.executor import INTERRUPT_EXIT_STATUS, Interrupted, local_executor  # noqa: E402
-from experiments.files import write_text_atomically  # noqa: E402
-from experiments.outputs import free_path  # noqa: E402
-from experiments.provenance import command_line, write_run_info  # noqa: E402
-from experiments.results import ResultsTable  # noqa: E402
+from experiments.running.executor import INTERRUPT_EXIT_STATUS, Interrupted, local_executor  # noqa: E402
+from experiments.running.files import write_text_atomically  # noqa: E402
+from experiments.running.outputs import free_path  # noqa: E402
+from experiments.running.provenance import command_line, write_run_info  # noqa: E402
+from experiments.running.results import ResultsTable  # noqa: E402
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.lasa import load_shape, paper_constraints  # noqa: E402
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample  # noqa: E402
@@ -151,7 +151,7 @@ def run_letter(options) -> int:
         table.drop_other_versions(code_version())
     table.save()
     if options.record is not None and recordings:
-        from experiments.recording import RunRecorder
+        from experiments.recording.recorder import RunRecorder
 
         with RunRecorder(free_path(options.record), application_id="mcelmap-letters") as recorder:
             for recording in recordings:
@@ -218,7 +218,7 @@ def write_letter_report(
         f"demonstrations are scaled to {100 * LETTER_SIZE:.0f} cm and laid on the board; each "
         f"method's path is drawn with the spring-loaded pen on the simulated UR5e in "
         f"{LETTER_DURATION:.0f} s, and its ink trace is scored against the demonstrations (mm, "
-        f"on the board plane; see `experiments/letters.py`).\n\n"
+        f"on the board plane; see `experiments/protocols/letters.py`).\n\n"
         + "\n".join(lines)
         + "\n\n![ink](ink.png)\n",
     )

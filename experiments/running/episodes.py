@@ -1,11 +1,13 @@
 """One RAIL episode as the job sees it: a picklable spec in, a CSV row and a recording out.
 
 :func:`run_spec` runs in a worker process: it calls :func:`envs.run_episode`, flattens the
-result into one row of ``results.csv`` (an :class:`experiments.episode_row.EpisodeRow`) and,
+result into one row of ``results.csv`` (an :class:`experiments.running.episode_row.EpisodeRow`) and,
 when asked, converts the episode's time series into an
-:class:`experiments.recording.EpisodeRecording`, subsampled to :data:`RECORD_RATE_HZ`; with
+:class:`experiments.recording.recorder.EpisodeRecording`, subsampled to
+:data:`RECORD_RATE_HZ`; with
 ``EpisodeSpec.video`` it renders the episode to an MP4 there as it runs
-(:class:`experiments.video.VideoRecorder`, the ``recorder`` of :func:`envs.run_episode`), and
+(:class:`experiments.recording.video.VideoRecorder`, the ``recorder`` of
+:func:`envs.run_episode`), and
 the recording embeds it. ``episode_seconds`` leaves the rendering and encoding time out.
 """
 
@@ -26,10 +28,10 @@ import numpy as np
 
 import envs
 from envs.trajectory import resample_quaternions
-from experiments.episode_row import EpisodeRow
-from experiments.executor import Executor
-from experiments.recording import EpisodeRecording, SceneGeom, VideoFile
-from experiments.results import ResultsTable
+from experiments.recording.recorder import EpisodeRecording, SceneGeom, VideoFile
+from experiments.running.episode_row import EpisodeRow
+from experiments.running.executor import Executor
+from experiments.running.results import ResultsTable
 
 log = logging.getLogger(__name__)
 
@@ -79,11 +81,11 @@ class EpisodeSpec:
     params: str = "{}"
     orientation: str = "down"
     code_version: str = ""
-    #: Folder to render the episode's MP4 into ("": no video); see :mod:`experiments.video`.
+    #: Folder to render the episode's MP4 into ("": no video); :mod:`experiments.recording.video`.
     video: str = ""
 
     def identity(self) -> dict:
-        """The row's identity fields (:data:`experiments.episode_row.IDENTITY_COLUMNS`)."""
+        """The row's identity fields (:data:`experiments.running.episode_row.IDENTITY_COLUMNS`)."""
         return {
             "skill": self.skill,
             "config": self.config,
@@ -181,8 +183,8 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
         orientations = resample_quaternions(spec.quats, len(spec.path))
     video = None
     if spec.video:
-        from experiments.capture import video_name
-        from experiments.video import VideoRecorder
+        from experiments.recording.selection import video_name
+        from experiments.recording.video import VideoRecorder
 
         video = VideoRecorder(Path(spec.video) / video_name(spec.entity_path))
     started = time.perf_counter()
@@ -255,7 +257,8 @@ def run_episodes(
     """Run ``specs`` (their results keys ``keys``) with ``executor`` into ``table``: each
     finished episode's ``row_of`` row is appended at once and its plot data kept under ``out``,
     then ``on_outcome`` sees it; a crashed one's row is ``crash_of``. Raises
-    :class:`experiments.executor.Interrupted` on Ctrl-C or SIGTERM, every finished row kept."""
+    :class:`experiments.running.executor.Interrupted` on Ctrl-C or SIGTERM, every finished row
+    kept."""
 
     def finished(index: int, outcome: EpisodeOutcome) -> None:
         table.add(row_of(outcome))

@@ -19,10 +19,7 @@ import mcelmap
 
 #: What the digest covers: (label, path relative to its package) for the method, the
 #: simulation, its MJCF files and the modules of the jobs that fill the rows.
-_EXPERIMENT_SOURCES = (
-    "data", "cli.py", "episode_row.py", "episodes.py", "executor.py", "rail.py", "letters.py",
-    "lasa.py",
-)  # fmt: skip
+_EXPERIMENT_SOURCES = ("data", "protocols", "running", "cli.py", "rail.py", "lasa.py")
 _SUFFIXES = frozenset({".py", ".pyx", ".xml"})
 
 

@@ -2,7 +2,7 @@
 
 A :class:`ResultsTable` is one CSV file with one row per key, the key being the values of its
 ``key_columns`` (for an episode: skill, grouping, placement, start pose, method and its
-parameters, users, demonstration, seed, mode, and the :func:`~experiments.code_version`).
+parameters, users, demonstration, seed, mode, and the :func:`~experiments.running.code_version`).
 What it guarantees:
 
 * Rows already in the file whose keys this run does not produce are kept as they are, whatever
@@ -26,7 +26,7 @@ import logging
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
-from experiments.files import write_csv_atomically
+from experiments.running.files import write_csv_atomically
 
 log = logging.getLogger(__name__)
 

@@ -18,8 +18,8 @@ from importlib import metadata
 from pathlib import Path
 
 import mcelmap
-from experiments.code_version import code_version
-from experiments.files import write_text_atomically
+from experiments.running.code_version import code_version
+from experiments.running.files import write_text_atomically
 
 #: The distributions whose versions are recorded.
 PACKAGES = ("numpy", "scipy", "clarabel", "mujoco", "dm-control", "mink", "rerun-sdk", "pandas")
