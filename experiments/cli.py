@@ -20,13 +20,18 @@ from __future__ import annotations
 
 import argparse
 import ast
+import functools
 import json
 import logging
+import os
 import re
+import socket
 import sys
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 
+from experiments.errors import JobError, UsageError
 from mcelmap.baselines import ALL_METHODS, check_method_params, is_plugin
 from mcelmap.errors import ConfigurationError, ConvergenceWarning
 
@@ -76,16 +81,57 @@ def parse_names(text: str, valid: tuple[str, ...], flag: str) -> tuple[str, ...]
     items = tuple(s.strip() for s in text.split(",") if s.strip())
     unknown = [s for s in items if s not in valid]
     if unknown or not items:
-        raise SystemExit(
-            f"error: {flag}: unknown or empty {unknown or text!r}; choose from {', '.join(valid)}"
+        raise UsageError(
+            f"{flag}: unknown or empty {unknown or text!r}; choose from {', '.join(valid)}"
         )
     return items
 
 
-def fail(message: str, code: int = 2) -> SystemExit:
-    """Print ``error: message`` (one line) to stderr; the SystemExit to raise (exit ``code``)."""
-    print(f"error: {message}", file=sys.stderr)
-    return SystemExit(code)
+def parse_ids(text: str | None, flag: str) -> tuple[int, ...] | None:
+    """``"1,2,3"`` -> (1, 2, 3); None stays None; anything else is a :class:`UsageError`."""
+    if text is None:
+        return None
+    try:
+        ids = tuple(int(item) for item in text.split(",") if item.strip())
+    except ValueError:
+        raise UsageError(f"{flag} takes comma-separated integers, got {text!r}") from None
+    if not ids:
+        raise UsageError(f"{flag} is empty")
+    return ids
+
+
+def job_main(run: Callable[[list[str]], int]) -> Callable[[list[str] | None], int]:
+    """A job's ``main(argv=None)``: ``run(argv)`` with the jobs' logging, warnings and BLAS
+    set up, and every way a job ends reported the same way: bad input or data is one line
+    ``error: ...`` on stderr and ``SystemExit`` with its status (2 for usage, 1 for data); an
+    interrupted run's message and status 130 (:class:`experiments.running.run.RunInterrupted`);
+    a Ctrl-C outside the run layer's care, one line and status 130."""
+    from experiments.running.executor import INTERRUPT_EXIT_STATUS, single_blas_thread
+    from experiments.running.run import RunInterrupted
+
+    @functools.wraps(run)
+    def main(argv: list[str] | None = None) -> int:
+        argv = sys.argv[1:] if argv is None else list(argv)
+        logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+        expect_truncated_em()
+        single_blas_thread()
+        try:
+            return run(argv)
+        except RunInterrupted as stop:
+            print(stop, file=sys.stderr)
+            return stop.exit_status
+        except KeyboardInterrupt:
+            print("interrupted: every row finished so far is kept; rerun the same command to "
+                  "resume", file=sys.stderr)  # fmt: skip
+            return INTERRUPT_EXIT_STATUS
+        except JobError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            raise SystemExit(exc.exit_status) from None
+        except ConfigurationError as exc:  # a parameter value only the fit could check
+            print(f"error: --method: {exc}", file=sys.stderr)
+            raise SystemExit(UsageError.exit_status) from None
+
+    return main
 
 
 _PLAIN_STRING = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-/]*")
@@ -154,14 +200,14 @@ def split_top_level(text: str, flag: str) -> list[str]:
         elif char in ")]}":
             depth -= 1
             if depth < 0:
-                raise fail(f"{flag}: unbalanced {char!r} in {text!r}")
+                raise UsageError(f"{flag}: unbalanced {char!r} in {text!r}")
         elif char == "," and depth == 0:
             items.append("".join(current))
             current = []
             continue
         current.append(char)
     if quote or depth:
-        raise fail(f"{flag}: unclosed {'quote' if quote else 'bracket'} in {text!r}")
+        raise UsageError(f"{flag}: unclosed {'quote' if quote else 'bracket'} in {text!r}")
     items.append("".join(current))
     return [item.strip() for item in items]
 
@@ -186,33 +232,33 @@ def parse_method_specs(
             if name not in valid and is_plugin(f"{name}:{head.strip()}"):  # module:Class[:k=v]
                 name, first = f"{name}:{head.strip()}", rest
             if name not in valid and not is_plugin(name):
-                raise fail(f"{flag}: unknown method {name!r}; choose from all, {', '.join(valid)}"
-                           ", or a plug-in package.module:ClassName")  # fmt: skip
+                raise UsageError(f"{flag}: unknown method {name!r}; choose from all, "
+                                 f"{', '.join(valid)}, or a plug-in package.module:ClassName")
             methods.append((name, {}))
             if not first.strip():
                 continue
             key, eq, value = first.partition("=")
             if not eq:
-                raise fail(f"{flag} {name}: {first!r} is not key=value")
+                raise UsageError(f"{flag} {name}: {first!r} is not key=value")
         if not methods:
-            raise fail(f"{flag}: {item!r} comes before any method name (use name:{item})")
+            raise UsageError(f"{flag}: {item!r} comes before any method name (use name:{item})")
         name, params = methods[-1]
         key = key.strip()
         if not key.isidentifier():
-            raise fail(f"{flag} {name}: {key!r} is not a parameter name")
+            raise UsageError(f"{flag} {name}: {key!r} is not a parameter name")
         if key in params:
-            raise fail(f"{flag} {name}: {key} given twice")
+            raise UsageError(f"{flag} {name}: {key} given twice")
         if not value.strip():
-            raise fail(f"{flag} {name}: {key}= has no value")
+            raise UsageError(f"{flag} {name}: {key}= has no value")
         params[key] = parse_value(value)
     if not methods:
-        raise fail(f"{flag}: unknown or empty {text!r}; choose from all, {', '.join(valid)}")
+        raise UsageError(f"{flag}: unknown or empty {text!r}; choose from all, {', '.join(valid)}")
     specs = []
     for name, params in methods:
         try:
             check_method_params(name, params)
         except ConfigurationError as exc:
-            raise fail(f"{flag} {exc}") from None
+            raise UsageError(f"{flag} {exc}") from None
         specs.append(MethodSpec(name, tuple(sorted(params.items()))))
     unique = tuple({s.spec: s for s in specs}.values())  # in order of first mention
     if len(unique) < len(specs):
@@ -220,3 +266,55 @@ def parse_method_specs(
         twice = sorted({s for s in seen if seen.count(s) > 1})
         log.warning("%s: %s given more than once; each runs once", flag, ", ".join(twice))
     return unique
+
+
+def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--executor local|ray``, ``--address HOST:PORT`` and ``--jobs N`` (see
+    :func:`executor_from_args`)."""
+    parser.add_argument("--executor", choices=("local", "ray"), default="local",
+                        help="local: this machine's process pool; ray: a Ray cluster")
+    parser.add_argument("--address", default=None,
+                        help="with --executor ray: the cluster's head, HOST:PORT (default: "
+                        "start a private Ray on this machine with --jobs CPUs)")
+    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                        help="local worker processes (or CPUs of a private Ray)")  # fmt: skip
+
+
+def executor_from_args(args: argparse.Namespace):
+    """The executor the flags of :func:`add_executor_arguments` ask for and its description:
+    the local process pool, or a Ray cluster (checked to answer before any work). Bad flags,
+    a missing Ray or a head that does not answer are a :class:`UsageError`."""
+    from experiments.running.executor import local_executor
+
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.address is not None and args.executor != "ray":
+        raise UsageError("--address needs --executor ray")
+    if args.executor != "ray":
+        return local_executor(args.jobs), f"{args.jobs} local processes"
+    from experiments.running.ray_executor import RayUnavailable, import_ray, ray_executor
+
+    address = args.address or "local"
+    try:
+        import_ray()
+    except RayUnavailable as exc:
+        raise UsageError(f"--executor ray: {exc}") from None
+    if address != "local":
+        _check_reachable(address)
+    cpus = f"{args.jobs} CPUs" if address == "local" else "its CPUs"
+    return ray_executor(address, args.jobs), f"Ray at {address} ({cpus})"
+
+
+def _check_reachable(address: str) -> None:
+    """Exit with one line unless something listens at ``HOST:PORT`` (before any fit: Ray
+    itself connects after the planning, which forks worker processes)."""
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise UsageError(f"--address {address!r}: expected HOST:PORT, e.g. 10.0.0.5:6379")
+    try:
+        socket.create_connection((host, int(port)), timeout=5).close()
+    except OSError as exc:
+        raise UsageError(f"--address {address}: no Ray head answers there ({exc.strerror or exc})"
+                   "; start one with: ray start --head --port " + port) from None
+
+

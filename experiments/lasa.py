@@ -1,27 +1,17 @@
 """The paper's LASA experiment: every method on the 25 LASA shapes, in two protocols.
 
 ``python -m experiments.lasa [--protocol {paper,per-demo}] [--shapes ...] [--methods ...]
-[--out reports/lasa] [--jobs N] [--quick]``
+[--out reports/lasa] [--jobs N] [--executor local|ray] [--quick]``
 ``python -m experiments.lasa mccb-check [--mccb-dir DIR] [--shapes ...] [--out reports/lasa]``
 ``python -m experiments.lasa report [--out reports/lasa]``  (rebuild README.md from the CSVs)
 
 The full run (every shape and method) writes to ``reports/lasa``; ``--quick``, ``--shapes``
 or ``--methods`` write to a run folder under ``runs/lasa/`` unless ``--out`` says where.
 
-For each shape (7 demonstrations of 1000 points, mm) every method is fitted once to all seven
-demonstrations and reproduces the shape with 100 nodes. The ``--protocol`` says from where
-and against what:
-
-* ``paper`` (the default): one reproduction, the initial node at the mean of the
-  demonstrations' starts and the final node at the first demonstration's end (as the paper's
-  code does); each metric is computed between that reproduction and every demonstration and
-  averaged over the seven.
-* ``per-demo`` (MCCB's protocol): the fitted model reproduces seven times, reproduction i
-  pinned to demonstration i's first and last sample and scored against demonstration i
-  alone; each metric is the mean over i.
-
-Jerk is of a reproduction alone (averaged over the reproductions), taken as uniform in time
-over a duration of 1. See :mod:`mcelmap.metrics` for the formulas.
+The two protocols (``paper``, the default, and MCCB's ``per-demo``), the metrics and the
+rows: :mod:`experiments.protocols.lasa`. The shapes run through the run layer
+(:class:`experiments.running.run.Run`: skip what is done, crash rows, interrupts, versions) on
+this machine's process pool or a Ray cluster (``--executor ray [--address HOST:PORT]``).
 
 ``mccb-check`` compares our MCCB with the numbers MCCB's authors published, in their own
 protocol and on their own preprocessed demonstrations (7 x 100 samples per shape): our
@@ -43,56 +33,43 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import sys
 import time
-from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
-from experiments.cli import HelpFormatter, expect_truncated_em, parse_names
+from experiments.cli import (
+    HelpFormatter,
+    UsageError,
+    add_executor_arguments,
+    executor_from_args,
+    job_main,
+    parse_names,
+)
 from experiments.data import mccb_reference
-from experiments.reporting.fit_summary import FIT_COLUMNS, fit_summary
+from experiments.protocols.lasa import (
+    COLUMNS,
+    KEY_COLUMNS,
+    N_NODES,
+    PROTOCOLS,
+    QUICK_SHAPES,
+    run_shape,
+)
 from experiments.reporting.lasa import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
 from experiments.running.code_version import code_version
-from experiments.running.executor import (
-    INTERRUPT_EXIT_STATUS,
-    Interrupted,
-    run_tasks,
-    single_blas_thread,
-)
+from experiments.running.executor import Executor
 from experiments.running.files import write_csv_atomically
-from experiments.running.outputs import OutputError, check_output_dir, run_folder
+from experiments.running.outputs import check_output_dir, run_folder
 from experiments.running.provenance import command_line, write_run_info
 from experiments.running.results import ResultsTable
-from mcelmap import Constraint
+from experiments.running.run import Run, crash_reason, is_crash
 from mcelmap.baselines import ALL_METHODS, PathMethod, is_plugin, make_method
 from mcelmap.errors import ConfigurationError
-from mcelmap.lasa import PAPER_SHAPES, load_shape, own_end_constraints, paper_constraints
-from mcelmap.metrics import angular_similarity, dtw, frechet, jerk, sse, swept_area
+from mcelmap.lasa import PAPER_SHAPES, own_end_constraints
+from mcelmap.metrics import dtw, frechet, sse
 
 log = logging.getLogger(__name__)
-
-N_NODES = 100
-QUICK_SHAPES = ("NShape", "GShape", "Sine")
-PROTOCOLS = ("paper", "per-demo")
-PAIR_METRICS = {
-    "frechet": frechet,
-    "sse": sse,
-    "angular": angular_similarity,
-    "dtw": dtw,
-    "swept_area": swept_area,
-}
-METRICS = (*PAIR_METRICS, "jerk")
-#: ``fit_seconds``: the fit alone; ``reproduce_seconds``: all the row's reproductions (1 or
-#: 7); ``node_x``/``node_y``: the reproduction (per-demo: the one of demonstration 1).
-COLUMNS = (
-    "protocol", "shape", "method", "code_version", *METRICS, "fit_seconds", "reproduce_seconds",
-    "n_paths",
-    *FIT_COLUMNS, "n_iter", "converged", "error", *(f"node_{k}" for k in ("x", "y")),
-)  # fmt: skip
 
 #: The MCCB check's metrics: ours (``mcelmap.metrics``) -> the published file's name.
 CHECK_METRICS = {"sse": ("SSE", sse), "dtw": ("DTWD", dtw), "frechet": ("FD", frechet)}
@@ -100,76 +77,6 @@ CHECK_COLUMNS = (
     "shape", "demo", "source", *CHECK_METRICS, "w_pos", "w_grad", "w_lap", "fit_seconds",
     "error",
 )  # fmt: skip
-
-
-class UsageError(Exception):
-    """Bad command-line input: reported as one line, exit status 2."""
-
-
-# --------------------------------------------------------------------------------------------
-# The two protocols
-
-
-def protocol_cases(
-    demos: Sequence[np.ndarray], protocol: str
-) -> list[tuple[list[Constraint], list[np.ndarray]]]:
-    """The reproductions a protocol asks for: (constraints, the demonstrations to score the
-    reproduction against) per reproduction."""
-    if protocol == "paper":
-        return [(paper_constraints(list(demos)), list(demos))]
-    if protocol == "per-demo":
-        return [(own_end_constraints(demo), [demo]) for demo in demos]
-    raise ValueError(f"unknown protocol {protocol!r}; choose from {', '.join(PROTOCOLS)}")
-
-
-def reproduce_and_score(
-    model: PathMethod, demos: Sequence[np.ndarray], protocol: str
-) -> tuple[dict[str, float], list[np.ndarray], float]:
-    """Reproduce with the fitted ``model`` as ``protocol`` says and score: (metrics, the
-    reproductions, seconds spent reproducing). Each pair metric is the mean over the
-    reproductions of its mean over that reproduction's demonstrations."""
-    paths, per_path = [], []
-    seconds = 0.0
-    for constraints, references in protocol_cases(demos, protocol):
-        start = time.perf_counter()
-        path = model.reproduce(constraints)
-        seconds += time.perf_counter() - start
-        values = {
-            m: np.mean([fn(path, ref) for ref in references]) for m, fn in PAIR_METRICS.items()
-        }
-        values["jerk"] = jerk(path)
-        paths.append(path)
-        per_path.append(values)
-    scores = {m: float(np.mean([v[m] for v in per_path])) for m in METRICS}
-    return scores, paths, seconds
-
-
-def run_shape(shape: str, methods: tuple[str, ...], protocol: str = "paper") -> list[dict]:
-    """Fit and score every method on one shape; one row per method (errors recorded)."""
-    demos = load_shape(shape)
-    rows = []
-    for name in methods:
-        row: dict = {"protocol": protocol, "shape": shape, "method": name, "error": ""}
-        try:
-            start = time.perf_counter()
-            model = make_method(name, n_nodes=N_NODES).fit(demos)
-            row["fit_seconds"] = time.perf_counter() - start
-            scores, paths, row["reproduce_seconds"] = reproduce_and_score(model, demos, protocol)
-        except Exception as exc:  # a failing method is a result of the experiment
-            log.warning("%s on %s (%s) failed: %s", name, shape, protocol, exc)
-            row["error"] = f"{type(exc).__name__}: {exc}"
-            rows.append(row)
-            continue
-        row.update(scores)
-        row["n_paths"] = len(paths)
-        row.update(fit_summary(model))
-        row["n_iter"] = getattr(model, "n_iter_", "")
-        row["converged"] = getattr(model, "converged_", "")
-        # The path itself, so the figures can be redrawn from the CSV alone.
-        row["node_x"] = " ".join(f"{v:.6g}" for v in paths[0][:, 0])
-        row["node_y"] = " ".join(f"{v:.6g}" for v in paths[0][:, 1])
-        rows.append(row)
-    return rows
 
 
 def method_settings(name: str) -> dict:
@@ -185,10 +92,6 @@ def method_settings(name: str) -> dict:
     settings["description"] = type(model).__name__ + (f"({details})" if details else "")
     return settings
 
-
-
-#: The columns that identify a row of a protocol's results.csv.
-KEY_COLUMNS = ("protocol", "shape", "method", "code_version")
 
 
 def _shape_task(task: tuple[str, tuple[str, ...], str]) -> list[dict]:
@@ -225,122 +128,67 @@ def default_out(args: argparse.Namespace, part: str) -> Path:
     return run_folder("lasa", f"{part} {described}{' quick' * args.quick}")
 
 
-def run_experiment(args: argparse.Namespace) -> int:
+def _crash_rows(task: tuple[str, tuple[str, ...], str], reason: str) -> list[dict]:
+    """The rows of a shape whose worker crashed: one per method, ``crashed`` with the reason."""
+    shape, methods, protocol = task
+    return [{"protocol": protocol, "shape": shape, "method": method, "code_version": code_version(),
+             "crashed": True, "error": crash_reason(reason)} for method in methods]  # fmt: skip
+
+
+def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
     """Run the shapes and methods whose rows are not yet in ``<out>/<protocol>/results.csv``
-    (same code; ``--force`` reruns them), then rebuild the figures and README from every row
-    of the current code there."""
+    (same code; ``--force`` reruns them) on ``executor``, then rebuild the figures and README
+    from every row of the current code there."""
     shapes = QUICK_SHAPES if args.quick else PAPER_SHAPES
     if args.shapes:
         shapes = parse_names(args.shapes, PAPER_SHAPES, "--shapes")
     methods = parse_methods(args.methods) if args.methods else ALL_METHODS
     methods = tuple(dict.fromkeys(methods))
     folder = args.out / args.protocol
-    # A shape whose worker crashed is rerun on resume (its rows say "crashed: ...").
-    table = ResultsTable(
-        folder / "results.csv",
-        COLUMNS,
-        KEY_COLUMNS,
-        is_crash=lambda row: row.get("error", "").startswith("crashed:"),
-    )
+    table = ResultsTable(folder / "results.csv", COLUMNS, KEY_COLUMNS, is_crash=is_crash)
+    order = {s: i for i, s in enumerate(PAPER_SHAPES)}
+    ranks = {m: i for i, m in enumerate(ALL_METHODS)}
     version = code_version()
+
+    def row_order(row: dict) -> tuple:
+        return (row["code_version"] != version, order.get(row["shape"], len(order)),
+                ranks.get(row["method"], len(ranks)), row["code_version"])  # fmt: skip
+
+    run = Run(table, row_order, command_line("lasa", [*args.argv, "--out", str(args.out)]),
+              "shapes", args.force, args.drop_other_versions)  # fmt: skip
+    keys = [(args.protocol, shape, m, version) for shape in shapes for m in methods]
+    todo = set(run.pending(keys))
     tasks = []
-    for shape in shapes:
-        todo = tuple(
-            m for m in methods if args.force or not table.done((args.protocol, shape, m, version))
-        )
-        if todo:
-            tasks.append((shape, todo, args.protocol))
-    skipped = len(shapes) * len(methods) - sum(len(t[1]) for t in tasks)
-    if skipped:
-        log.warning(
-            "%d of %d results are already in %s (same code, %s): skipped (--force reruns them)",
-            skipped,
-            len(shapes) * len(methods),
-            table.path,
-            version,
-        )
+    for s, shape in enumerate(shapes):
+        pending = tuple(m for k, m in enumerate(methods) if s * len(methods) + k in todo)
+        if pending:
+            tasks.append((shape, pending, args.protocol))
     failures: list[dict] = []
 
     def finished(_index: int, shape_rows: list[dict]) -> None:
         for row in shape_rows:
             table.add(row)
-        failures.extend(r for r in shape_rows if r["error"])
+        failures.extend(row for row in shape_rows if row["error"])
 
     def crashed(index: int, reason: str) -> None:
-        shape, todo, protocol = tasks[index]
-        for method in todo:
-            row = {
-                "protocol": protocol,
-                "shape": shape,
-                "method": method,
-                "code_version": version,
-                "error": f"crashed: {reason}",
-            }
-            failures.append(table.add(row))
+        failures.extend(table.add(row) for row in _crash_rows(tasks[index], reason))
 
-    order = {s: i for i, s in enumerate(PAPER_SHAPES)}
-    ranks = {m: i for i, m in enumerate(ALL_METHODS)}
-
-    def row_order(row: dict) -> tuple:
-        return (
-            row["code_version"] != version,
-            order.get(row["shape"], len(order)),
-            ranks.get(row["method"], len(ranks)),
-            row["code_version"],
-        )
-
-    started = time.perf_counter()
-    folder.mkdir(parents=True, exist_ok=True)
-    try:
-        with table:
-            run_tasks(
-                _shape_task,
-                tasks,
-                args.jobs,
-                finished,
-                crashed,
-                desc=f"LASA shapes ({args.protocol})",
-            )
-    except Interrupted as stop:
-        table.save(row_order)
-        print(
-            f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} shapes kept in "
-            f"{table.path}; the report was not rebuilt. Resume with:\n  "
-            + command_line("lasa", [*args.argv, "--out", str(args.out)]),
-            file=sys.stderr,
-        )
-        return INTERRUPT_EXIT_STATUS
-    if args.drop_other_versions:
-        dropped = table.drop_other_versions(version)
-        log.warning("dropped %d rows of other code versions from %s", dropped, table.path)
-    table.save(row_order)
-    elapsed = time.perf_counter() - started
-    rows = sorted((r for r in table.rows if r["code_version"] == version), key=row_order)
+    run.execute(_shape_task, tasks, executor, f"LASA shapes ({args.protocol})", finished, crashed)
+    rows = run.finish()
     all_shapes = tuple(s for s in PAPER_SHAPES if any(r["shape"] == s for r in rows))
     present = list(dict.fromkeys(r["method"] for r in rows))
     all_methods = (*(m for m in ALL_METHODS if m in present),
                    *(m for m in present if m not in ALL_METHODS))  # plug-ins last  # fmt: skip
     plot_protocol(rows, all_shapes, all_methods, folder, args.protocol)
-    write_run_info(
-        folder,
-        "lasa",
-        args.argv,
-        protocol=args.protocol,
-        elapsed_seconds=round(elapsed, 1),
-        jobs=args.jobs,
-        shapes=list(all_shapes),
-        methods=list(all_methods),
-        ran=sum(len(t[1]) for t in tasks),
-        other_versions=len(table.rows) - len(rows),
-        method_settings={m: method_settings(m) for m in all_methods},
-    )
+    run.write_info(folder, "lasa", args.argv, protocol=args.protocol, jobs=args.jobs,
+                   shapes=list(all_shapes), methods=list(all_methods),
+                   method_settings={m: method_settings(m) for m in all_methods})  # fmt: skip
     readme = write_index(args.out)
     for r in failures:
         print(f"FAILED {r['method']} on {r['shape']}: {r['error']}", file=sys.stderr)
-    print(
-        f"{sum(len(t[1]) for t in tasks)} results ({args.protocol} protocol) in {elapsed:.1f} s "
-        f"with {args.jobs} processes, {skipped} already done; wrote {folder}/ and {readme}"
-    )
+    ran = sum(len(task[1]) for task in tasks)
+    print(f"{ran} results ({args.protocol} protocol) in {run.seconds:.1f} s with {args.jobs} "
+          f"processes, {len(keys) - ran} already done; wrote {folder}/ and {readme}")  # fmt: skip
     return 1 if failures else 0
 
 
@@ -431,7 +279,7 @@ def run_mccb_check(argv: list[str]) -> int:
     if not 0 <= args.seed < 2**32:
         raise UsageError(f"--seed must be in 0..{2**32 - 1}, got {args.seed}")
     args.out = args.out or default_out(args, "mccb-check")
-    _check_out(args.out)
+    check_output_dir(args.out, "--out")
     try:
         directory = mccb_reference.resolve_reference_dir(args.mccb_dir)
         references = mccb_reference.load_reference(directory, shapes)
@@ -477,13 +325,6 @@ def run_report(argv: list[str]) -> int:
     return 0
 
 
-def _check_out(out: Path) -> None:
-    try:
-        check_output_dir(out, "--out")
-    except OutputError as exc:
-        raise UsageError(str(exc)) from None
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="python -m experiments.lasa",
@@ -505,7 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path,
                         help="output directory (default reports/lasa for every shape and method, "
                         "else a run folder under runs/lasa/ named after the options)")  # fmt: skip
-    parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="processes")
+    add_executor_arguments(parser)
     parser.add_argument("--quick", action="store_true",
                         help=f"only {', '.join(QUICK_SHAPES)} (for CI)")  # fmt: skip
     parser.add_argument(
@@ -517,32 +358,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    expect_truncated_em()
-    single_blas_thread()
-    try:
-        try:
-            if argv[:1] == ["mccb-check"]:
-                return run_mccb_check(argv[1:])
-            if argv[:1] == ["report"]:
-                return run_report(argv[1:])
-            args = build_parser().parse_args(argv)
-            if args.jobs < 1:
-                raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
-            args.argv = argv
-            args.out = args.out or default_out(args, args.protocol)
-            _check_out(args.out)
-            return run_experiment(args)
-        except SystemExit as exc:
-            # parse_names exits with its message: report it as the one-line usage error it is.
-            if isinstance(exc.code, str):
-                raise UsageError(exc.code.removeprefix("error: ")) from None
-            raise
-    except UsageError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+@job_main
+def main(argv: list[str]) -> int:
+    if argv[:1] == ["mccb-check"]:
+        return run_mccb_check(argv[1:])
+    if argv[:1] == ["report"]:
+        return run_report(argv[1:])
+    args = build_parser().parse_args(argv)
+    executor, _ = executor_from_args(args)
+    args.argv = argv
+    args.out = args.out or default_out(args, args.protocol)
+    check_output_dir(args.out, "--out")
+    return run_experiment(args, executor)
 
 
 if __name__ == "__main__":

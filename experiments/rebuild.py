@@ -23,25 +23,17 @@ import time
 
 from experiments.cli import HelpFormatter
 from experiments.data import rail as rail_data
+from experiments.protocols import benchmark
 from experiments.running.executor import INTERRUPT_EXIT_STATUS
 
 log = logging.getLogger(__name__)
 
-#: The methods of the new-users runs (users 1-6 learn, 7 and 8 are tried).
-NEW_USER_METHODS = "mc-elmap,cartesian,mccb,dmp"
-
-
 def rail_steps(common: list[str]) -> list[list[str]]:
-    """The RAIL job's full runs, as argument lists of ``python -m experiments.rail``."""
-    steps = [["--skill", s, "--method", "all", "--group", "both", *common]
-             for s in ("press", "push", "reach", "write")]  # fmt: skip
-    for skill in ("press", "push"):
-        steps.append(["--skill", skill, "--users", "1,2,3,4,5,6", "--test-users", "7,8",
-                      "--method", NEW_USER_METHODS, "--group", "both", *common,
-                      "--out", f"reports/rail/{skill}_new_users"])  # fmt: skip
-    steps.append(["--skill", "write", "--letter", "RShape", *common])
-    steps.append(["summary"])
-    return steps
+    """The full benchmark's runs (:func:`experiments.protocols.benchmark.full_runs`), as
+    argument lists of ``python -m experiments.rail``, then its summary."""
+    steps = [[*benchmark.job_arguments(protocol), *common, "--out", str(folder)]
+             for protocol, folder in benchmark.full_runs()]  # fmt: skip
+    return [*steps, ["summary"]]
 
 
 def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:

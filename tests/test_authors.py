@@ -311,7 +311,7 @@ def pressing():
     demos = load_skill(RAIL_DIR, "PRESSING", users=[1, 2, 3, 4, 5, 6])
     chosen = [d for d in demos if d.demo == 0]
     assert [d.user for d in chosen] == [1, 2, 3, 4, 5, 6]
-    assert {(d.configuration, d.start_pose) for d in chosen} == {(0, 0)}
+    assert {(d.placement, d.start_pose) for d in chosen} == {(0, 0)}
     return chosen
 
 

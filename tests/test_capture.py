@@ -51,12 +51,12 @@ def test_bad_selections(text, message):
         parse_episode_selection(text)
 
 
-def _spec(skill="press", method="mc-elmap", user=1, demo=0, config=0, group="start"):
+def _spec(skill="press", method="mc-elmap", user=1, demo=0, placement=0, group="start"):
     return EpisodeSpec(
-        skill=skill, config=config, method=method, train_users=(1, 2), test_user=user,
+        skill=skill, placement=placement, method=method, train_users=(1, 2), test_user=user,
         demo=demo, start_pose=demo // 2, path=np.zeros((2, 3)), obj=np.zeros(7),
         demo_times=(), quats=None, demonstration=np.zeros((2, 3)), mode="dynamic",
-        short=False, record=False, fit_seconds=0.0, seed=0, group=group,
+        smoke=False, record=False, fit_seconds=0.0, seed=0, group=group,
     )  # fmt: skip
 
 
@@ -72,7 +72,7 @@ SPECS = [_spec(method=m, user=u, demo=d) for m in ("mc-elmap", "cartesian") for 
         ("2:*", [2, 3, 6, 7]),
         ("0,6-7", [0, 6, 7]),
         ("*/cartesian/*", [4, 5, 6, 7]),
-        ("press/start/config_0/mc-elmap/user_2/*", [2, 3]),
+        ("press/start/placement_0/mc-elmap/user_2/*", [2, 3]),
         ("*/demo_1", [1, 3, 5, 7]),
         ("9:9", []),
     ],
@@ -97,9 +97,9 @@ def test_without_a_selection_every_episode_is_captured(tmp_path):
 
 def test_video_names_come_from_the_entity_path():
     spec = _spec(method="mc-elmap:stretch_gain=1.5")
-    assert spec.entity_path == "press/start/config_0/mc-elmap_stretch_gain_1.5/user_1/demo_0"
+    assert spec.entity_path == "press/start/placement_0/mc-elmap_stretch_gain_1.5/user_1/demo_0"
     assert video_name(spec.entity_path) == (
-        "press__start__config_0__mc-elmap_stretch_gain_1.5__user_1__demo_0.mp4"
+        "press__start__placement_0__mc-elmap_stretch_gain_1.5__user_1__demo_0.mp4"
     )
     assert video_name("/a/../b c/") == "a__" + "_" + "__b_c.mp4"  # ".." is no file name part
 
@@ -118,7 +118,7 @@ def test_bad_record_episodes_is_one_line_naming_the_flag(extra, message, tmp_pat
                                                          monkeypatch):  # fmt: skip
     monkeypatch.chdir(tmp_path)
     with pytest.raises(SystemExit) as info:
-        rail.parse_options(["--skill", "press", "--out", str(tmp_path / "out"), *extra])
+        rail.main(["--skill", "press", "--out", str(tmp_path / "out"), *extra])
     assert info.value.code == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith(message) and "\n" not in err
@@ -128,7 +128,7 @@ def test_video_folder_is_checked_before_any_work(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("")
     with pytest.raises(SystemExit) as info:
-        rail.parse_options(["--skill", "press", "--out", str(tmp_path / "out"), "--video",
+        rail.main(["--skill", "press", "--out", str(tmp_path / "out"), "--video",
                             str(blocker / "videos")])  # fmt: skip
     assert info.value.code == 2
     err = capsys.readouterr().err.strip()
@@ -139,7 +139,7 @@ def test_video_folder_is_checked_before_any_work(tmp_path, capsys):
 def test_options_carry_the_selection_and_the_video_folder(tmp_path):
     argv = ["--skill", "press", "--out", str(tmp_path / "out"), "--video", str(tmp_path / "v"),
             "--record-episodes", "1:0"]  # fmt: skip
-    options = rail.parse_options(argv)
+    _, options = rail.parse_options(argv)
     assert options.video == tmp_path / "v"
     assert options.record_episodes == parse_episode_selection("1:0")
     assert "--record-episodes" in rail.build_parser().format_help()

@@ -33,7 +33,10 @@ import numpy as np
 import pytest
 
 from experiments import lasa, rail
+from experiments.cli import parse_method_specs
 from experiments.data import rail as rail_data
+from experiments.protocols import rail as protocol_rail
+from experiments.protocols.rail import GROUPINGS, SMOKE_EPISODES, RailProtocol
 from experiments.running.executor import run_tasks
 from experiments.running.outputs import RUNS_DIR
 from experiments.running.results import ResultsTable
@@ -111,10 +114,10 @@ def test_rerunning_the_same_command_resumes_and_force_reruns(tmp_path, capsys):
     out = tmp_path / "reach"
     assert rail.main(_smoke(out)) == 0
     first = _read_rows(out / "results.csv")
-    assert len(first) == rail.SMOKE_EPISODES
-    assert f"{rail.SMOKE_EPISODES} episodes run" in capsys.readouterr().out
+    assert len(first) == SMOKE_EPISODES
+    assert f"{SMOKE_EPISODES} episodes run" in capsys.readouterr().out
     assert rail.main(_smoke(out)) == 0
-    assert f"0 episodes run in 0.0 s, {rail.SMOKE_EPISODES} already done" in capsys.readouterr().out
+    assert f"0 episodes run in 0.0 s, {SMOKE_EPISODES} already done" in capsys.readouterr().out
     assert _read_rows(out / "results.csv") == first
     assert rail.main(_smoke(out, "--force")) == 0
     again = _read_rows(out / "results.csv")
@@ -129,7 +132,7 @@ def test_a_run_with_other_settings_keeps_the_rows_it_did_not_make(tmp_path):
     assert rail.main(_smoke(out, "--seed", "1")) == 0
     rows = _read_rows(out / "results.csv")
     assert sorted({r["seed"] for r in rows}) == ["0", "1"]
-    assert len(rows) == 2 * rail.SMOKE_EPISODES
+    assert len(rows) == 2 * SMOKE_EPISODES
     readme = (out / "README.md").read_text()
     assert "cartesian [seed=0]" in readme and "cartesian [seed=1]" in readme
 
@@ -167,31 +170,28 @@ def test_a_rerun_never_overwrites_an_earlier_recording(tmp_path):
 # ------------------------------------------------------------------ 2. partial runs
 
 
-def _options(**changes) -> rail.JobOptions:
-    base = dict(skill="press", methods=rail.parse_methods("all"), configs=None, users=None,
-                test_users=None, data_dir=None, out=Path("."), record=None, jobs=1, seed=0,
-                smoke=False, mode="dynamic", orientation="down",
-                groupings=rail.GROUPINGS)  # fmt: skip
-    return rail.JobOptions(**(base | changes))
+def _protocol(**changes) -> RailProtocol:
+    base = dict(skill="press", methods=parse_method_specs("all"), groupings=GROUPINGS)
+    return RailProtocol(**(base | changes))
 
 
 @pytest.mark.parametrize(
     "changes",
     [
         {"smoke": True},
-        {"methods": rail.parse_methods("mc-elmap")},
+        {"methods": parse_method_specs("mc-elmap")},
         {"users": (1, 2)},
         {"test_users": (7,)},
         {"groupings": ("start",)},
         {"seed": 1},
-        {"configs": (0,)},
+        {"placements": (0,)},
     ],
 )
 def test_partial_runs_write_to_a_run_folder(changes):
-    assert rail.default_out(_options()) == Path("reports/rail/press")
-    out = rail.default_out(_options(**changes))
+    assert rail.default_out(_protocol()) == Path("reports/rail/press")
+    out = rail.default_out(_protocol(**changes))
     assert out.parts[:2] == (*RUNS_DIR.parts, "rail")
-    assert rail.default_out(_options(**changes)) == out  # the same command resumes there
+    assert rail.default_out(_protocol(**changes)) == out  # the same command resumes there
 
 
 @needs_data
@@ -213,7 +213,7 @@ def test_the_rebuild_command_runs_every_full_run_into_reports():
     args = argparse.Namespace(jobs=2, force=False, data_dir=None, only=rebuild.PARTS)
     commands = [command[3:] for _, command in rebuild.plan(args)]
     rail_runs = [c[1:] for c in commands if c[0] == "experiments.rail" and c[1] != "summary"]
-    outs = sorted(str(rail.parse_options(argv).out) for argv in rail_runs)
+    outs = sorted(str(rail.parse_options(argv)[1].out) for argv in rail_runs)
     assert outs == [f"reports/rail/{name}" for name in sorted(
         ["press", "push", "reach", "write", "press_new_users", "push_new_users", "write_RShape"]
     )]  # fmt: skip
@@ -416,7 +416,7 @@ def test_bad_output_seed_and_letter_are_one_line_errors_before_any_work(
     file = tmp_path / "a_file"
     file.write_text("x")
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(rail, "plan_episodes", lambda *a: pytest.fail("fitting started"))
+    monkeypatch.setattr(protocol_rail, "plan", lambda *a: pytest.fail("fitting started"))
     monkeypatch.setattr(rail_data, "find_or_download", lambda *a: pytest.fail("data loaded"))
     flags = [f.format(file=file) for f in flags]
     skill = [] if "--skill" in flags else ["--skill", "press"]
@@ -431,7 +431,7 @@ def test_bad_output_seed_and_letter_are_one_line_errors_before_any_work(
 
 
 def test_a_method_given_twice_runs_once():
-    specs = rail.parse_methods("cartesian,mccb,cartesian")
+    specs = parse_method_specs("cartesian,mccb,cartesian")
     assert [s.spec for s in specs] == ["cartesian", "mccb"]
 
 

@@ -6,10 +6,18 @@ import numpy as np
 import pytest
 
 from experiments import lasa
+from experiments.protocols import lasa as protocol_lasa
 
+
+def _exit_status(main, argv) -> int:
+    """The exit status of a job's ``main(argv)``: returned, or raised as SystemExit."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
 
 @pytest.mark.slow
-@pytest.mark.parametrize("protocol", lasa.PROTOCOLS)
+@pytest.mark.parametrize("protocol", protocol_lasa.PROTOCOLS)
 def test_quick_run_writes_complete_finite_results(tmp_path, protocol):
     argv = ["--quick", "--out", str(tmp_path), "--jobs", "2", "--protocol", protocol]
     assert lasa.main(argv) == 0
@@ -19,7 +27,7 @@ def test_quick_run_writes_complete_finite_results(tmp_path, protocol):
     assert (tmp_path / "README.md").stat().st_size > 0
     with open(folder / "results.csv", newline="") as handle:
         reader = csv.DictReader(handle)
-        assert tuple(reader.fieldnames) == lasa.COLUMNS
+        assert tuple(reader.fieldnames) == protocol_lasa.COLUMNS
         rows = list(reader)
     assert {r["shape"] for r in rows} == set(lasa.QUICK_SHAPES)
     assert {r["method"] for r in rows} == set(lasa.ALL_METHODS)
@@ -27,16 +35,17 @@ def test_quick_run_writes_complete_finite_results(tmp_path, protocol):
     assert len(rows) == len(lasa.QUICK_SHAPES) * len(lasa.ALL_METHODS)
     for row in rows:
         assert row["error"] == ""
-        values = [float(row[m]) for m in (*lasa.METRICS, "fit_seconds", "reproduce_seconds")]
+        columns = (*protocol_lasa.METRICS, "fit_seconds", "reproduce_seconds")
+        values = [float(row[m]) for m in columns]
         assert np.isfinite(values).all() and min(values) >= 0
     readme = (tmp_path / "README.md").read_text()
     assert "Table I" in readme and "0.92" in readme and f"## Protocol `{protocol}`" in readme
 
 
 def test_bad_flags_are_reported(capsys):
-    assert lasa.main(["--shapes", "Nope"]) == 2
+    assert _exit_status(lasa.main, ["--shapes", "Nope"]) == 2
     err = capsys.readouterr().err
     assert "--shapes" in err and "Nope" in err and err.count("\n") == 1
-    assert lasa.main(["--methods", "mc-elmap,best"]) == 2
+    assert _exit_status(lasa.main, ["--methods", "mc-elmap,best"]) == 2
     err = capsys.readouterr().err
     assert "--methods" in err and "best" in err and err.count("\n") == 1

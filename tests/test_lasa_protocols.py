@@ -12,6 +12,7 @@ import pytest
 
 from experiments import lasa
 from experiments.data import mccb_reference
+from experiments.protocols import lasa as protocol_lasa
 from experiments.reporting import lasa as lasa_report
 from mcelmap.baselines import make_method
 from mcelmap.lasa import load_shape, paper_constraints
@@ -40,8 +41,16 @@ class RecordingMethod:
     def reproduce(self, constraints):
         self.calls.append(constraints)
         (first, last) = (np.asarray(c.point, float) for c in constraints)
-        return np.linspace(first, last, lasa.N_NODES)
+        return np.linspace(first, last, protocol_lasa.N_NODES)
 
+
+
+def _exit_status(main, argv) -> int:
+    """The exit status of a job's ``main(argv)``: returned, or raised as SystemExit."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return exc.code
 
 def synthetic_demos(n: int = 7) -> list[np.ndarray]:
     t = np.linspace(0, 1, 200)[:, None]
@@ -52,21 +61,21 @@ def synthetic_demos(n: int = 7) -> list[np.ndarray]:
 def fake_shape(monkeypatch):
     demos = synthetic_demos()
     RecordingMethod.instances.clear()
-    monkeypatch.setattr(lasa, "load_shape", lambda shape: demos)
-    monkeypatch.setattr(lasa, "make_method", lambda name, n_nodes=100: RecordingMethod())
+    monkeypatch.setattr(protocol_lasa, "load_shape", lambda shape: demos)
+    monkeypatch.setattr(protocol_lasa, "make_method", lambda name, n_nodes=100: RecordingMethod())
     return demos
 
 
 def test_per_demo_fits_once_and_pins_each_demonstrations_own_ends(fake_shape):
     demos = fake_shape
-    (row,) = lasa.run_shape("NShape", ("fake",), "per-demo")
+    (row,) = protocol_lasa.run_shape("NShape", ("fake",), "per-demo")
     (model,) = RecordingMethod.instances
     assert model.fits == 1 and len(model.calls) == len(demos) == row["n_paths"]
     for constraints, demo in zip(model.calls, demos, strict=True):
         assert [c.index for c in constraints] == [0, -1]
         np.testing.assert_array_equal(constraints[0].point, demo[0])
         np.testing.assert_array_equal(constraints[1].point, demo[-1])
-    lines = [np.linspace(d[0], d[-1], lasa.N_NODES) for d in demos]
+    lines = [np.linspace(d[0], d[-1], protocol_lasa.N_NODES) for d in demos]
     own = np.mean([sse(line, d) for line, d in zip(lines, demos, strict=True)])
     against_all = np.mean([sse(line, d) for line in lines for d in demos])
     assert row["protocol"] == "per-demo"
@@ -79,20 +88,20 @@ def test_per_demo_fits_once_and_pins_each_demonstrations_own_ends(fake_shape):
 
 def test_paper_protocol_reproduces_once_against_every_demonstration(fake_shape):
     demos = fake_shape
-    (row,) = lasa.run_shape("NShape", ("fake",), "paper")
+    (row,) = protocol_lasa.run_shape("NShape", ("fake",), "paper")
     (model,) = RecordingMethod.instances
     assert model.fits == 1 and len(model.calls) == 1 == row["n_paths"]
     expected = paper_constraints(demos)
     for got, want in zip(model.calls[0], expected, strict=True):
         np.testing.assert_array_equal(got.point, want.point)
-    line = np.linspace(expected[0].point, expected[1].point, lasa.N_NODES)
+    line = np.linspace(expected[0].point, expected[1].point, protocol_lasa.N_NODES)
     assert row["dtw"] == pytest.approx(np.mean([dtw(line, d) for d in demos]))
 
 
 def test_per_demo_with_a_real_method_holds_every_demonstrations_ends():
     demos = load_shape("Sine")
-    model = make_method("cartesian", n_nodes=lasa.N_NODES).fit(demos)
-    scores, paths, seconds = lasa.reproduce_and_score(model, demos, "per-demo")
+    model = make_method("cartesian", n_nodes=protocol_lasa.N_NODES).fit(demos)
+    scores, paths, seconds = protocol_lasa.reproduce_and_score(model, demos, "per-demo")
     assert len(paths) == len(demos) and seconds >= 0
     for path, demo in zip(paths, demos, strict=True):
         np.testing.assert_allclose(path[0], demo[0], atol=1e-9)
@@ -189,19 +198,20 @@ def _one_line_error(capsys) -> str:
 
 def test_missing_reference_gives_a_one_line_error(tmp_path, monkeypatch, capsys):
     missing = tmp_path / "nowhere"
-    assert lasa.main(["mccb-check", "--mccb-dir", str(missing), "--out", str(tmp_path)]) == 2
+    argv = ["mccb-check", "--mccb-dir", str(missing), "--out", str(tmp_path)]
+    assert _exit_status(lasa.main, argv) == 2
     err = _one_line_error(capsys)
     assert str(missing) in err and "--mccb-dir" in err
     monkeypatch.setenv(mccb_reference.ENV_VAR, str(missing))
-    assert lasa.main(["mccb-check", "--out", str(tmp_path)]) == 2
+    assert _exit_status(lasa.main, ["mccb-check", "--out", str(tmp_path)]) == 2
     assert mccb_reference.ENV_VAR in _one_line_error(capsys)
     monkeypatch.delenv(mccb_reference.ENV_VAR)
     monkeypatch.chdir(tmp_path)
-    assert lasa.main(["mccb-check", "--out", str(tmp_path)]) == 2
+    assert _exit_status(lasa.main, ["mccb-check", "--out", str(tmp_path)]) == 2
     assert str(mccb_reference.DEFAULT_DIR) in _one_line_error(capsys)
     (tmp_path / "half").mkdir()
     (tmp_path / "half" / mccb_reference.CURVES_FILE).write_bytes(b"")
-    assert lasa.main(["mccb-check", "--mccb-dir", str(tmp_path / "half")]) == 2
+    assert _exit_status(lasa.main, ["mccb-check", "--mccb-dir", str(tmp_path / "half")]) == 2
     assert mccb_reference.METRICS_FILE in _one_line_error(capsys)
     assert not (tmp_path / "reports").exists()  # nothing written on a bad flag
 
@@ -215,10 +225,10 @@ def test_report_shows_both_protocols_and_the_mccb_table(tmp_path, capsys):
     assert lasa.main([*common, "--jobs", "1", "--protocol", "per-demo"]) == 0
     assert lasa.main(["mccb-check", "--shapes", "NShape", "--mccb-dir", str(reference),
                       "--out", str(out)]) == 0  # fmt: skip
-    for protocol in lasa.PROTOCOLS:
+    for protocol in protocol_lasa.PROTOCOLS:
         with open(out / protocol / "results.csv", newline="") as handle:
             reader = csv.DictReader(handle)
-            assert tuple(reader.fieldnames) == lasa.COLUMNS
+            assert tuple(reader.fieldnames) == protocol_lasa.COLUMNS
             rows = list(reader)
         assert {r["protocol"] for r in rows} == {protocol}
         assert [r["n_paths"] for r in rows] == ["1" if protocol == "paper" else "7"] * 2
@@ -250,14 +260,14 @@ def test_report_shows_both_protocols_and_the_mccb_table(tmp_path, capsys):
 
 
 def test_report_of_an_empty_directory_is_a_usage_error(tmp_path, capsys):
-    assert lasa.main(["report", "--out", str(tmp_path)]) == 2
+    assert _exit_status(lasa.main, ["report", "--out", str(tmp_path)]) == 2
     assert str(tmp_path) in _one_line_error(capsys)
 
 
 def test_bad_cli_input_exits_2_with_one_line(capsys):
-    assert lasa.main(["--jobs", "0"]) == 2
+    assert _exit_status(lasa.main, ["--jobs", "0"]) == 2
     assert "--jobs" in _one_line_error(capsys)
-    assert lasa.main(["mccb-check", "--shapes", "Nope"]) == 2
+    assert _exit_status(lasa.main, ["mccb-check", "--shapes", "Nope"]) == 2
     assert "--shapes" in _one_line_error(capsys)
     with pytest.raises(SystemExit) as info:
         lasa.main(["--protocol", "both"])

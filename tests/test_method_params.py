@@ -12,6 +12,8 @@ import pytest
 from experiments import rail
 from experiments.cli import MethodSpec, format_value, parse_method_specs, parse_value
 from experiments.data import rail as rail_data
+from experiments.protocols import rail as protocol_rail
+from experiments.protocols.rail import SMOKE_EPISODES, RailProtocol
 from experiments.running import episode_row, episodes
 from mcelmap import MCElmap
 from mcelmap.baselines import ALL_METHODS, check_method_params, make_method, method_parameters
@@ -97,7 +99,6 @@ def test_items_with_a_key_belong_to_the_method_before_them():
 def test_plain_names_and_all_still_work():
     assert [s.spec for s in parse_method_specs("mc-elmap, cartesian")] == ["mc-elmap", "cartesian"]
     assert tuple(s.spec for s in parse_method_specs("all")) == ALL_METHODS
-    assert tuple(s.spec for s in rail.parse_methods("all")) == ALL_METHODS
 
 
 @pytest.mark.parametrize(
@@ -177,9 +178,9 @@ def test_the_row_echoes_the_spec_params_and_group(monkeypatch):
     method = parse_method_specs("mc-elmap:stretch_gain=1,n_nodes=150")[0]
     path = np.zeros((150, 3))
     spec = episodes.EpisodeSpec(
-        skill="press", config=1, method=method.spec, train_users=(1, 2), test_user=3, demo=3,
+        skill="press", placement=1, method=method.spec, train_users=(1, 2), test_user=3, demo=3,
         start_pose=1, path=path, obj=np.zeros(7), demo_times=(np.linspace(0, 1, 10),),
-        quats=None, demonstration=path, mode="kinematic", short=True, record=False,
+        quats=None, demonstration=path, mode="kinematic", smoke=True, record=False,
         fit_seconds=0.1, seed=0, group="start", start_group="1", params=method.params_json,
     )  # fmt: skip
     row = episodes.run_spec(spec).row
@@ -188,22 +189,21 @@ def test_the_row_echoes_the_spec_params_and_group(monkeypatch):
     assert (row["group"], row["start_group"]) == ("start", "1")
     assert set(row) <= set(episode_row.result_columns("press"))
     method_part = "mc-elmap_n_nodes_150_stretch_gain_1"
-    assert spec.entity_path == f"press/start/config_1/{method_part}/user_3/demo_3"
+    assert spec.entity_path == f"press/start/placement_1/{method_part}/user_3/demo_3"
 
 
 @needs_data
 def test_n_nodes_param_overrides_the_job_node_count(tmp_path):
     demos = rail_data.load_skill(DATA, "REACHING", users=[1, 2])
-    options = rail.JobOptions(
+    protocol = RailProtocol(
         skill="reach", methods=(MethodSpec("cartesian", (("n_nodes", 40),)), MethodSpec("lte")),
-        configs=(0,), users=None, test_users=None, data_dir=DATA, out=tmp_path, record=None,
-        jobs=1, seed=0, smoke=True, mode="kinematic", orientation="down",
+        placements=(0,), smoke=True, mode="kinematic",
     )  # fmt: skip
-    specs, fits = rail.plan_episodes(options, demos)
+    specs, fits = protocol_rail.plan(protocol, demos)
     shapes = {s.method: s.path.shape for s in specs}
-    assert shapes == {"cartesian:n_nodes=40": (40, 3), "lte": (rail.N_NODES, 3)}
+    assert shapes == {"cartesian:n_nodes=40": (40, 3), "lte": (protocol_rail.N_NODES, 3)}
     assert {json.loads(s.params).get("n_nodes") for s in specs} == {40, None}
-    assert fits["start", 0, "0", "cartesian:n_nodes=40"]["params"] == {"n_nodes": 40}
+    assert fits["start", 0, "0", "cartesian:n_nodes=40"].method.kwargs == {"n_nodes": 40}
 
 
 @needs_data
@@ -216,7 +216,7 @@ def test_smoke_run_echoes_the_spec_and_the_grouping(tmp_path, group):
     assert rail.main(argv) == 0
     with open(out / "results.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    assert len(rows) == rail.SMOKE_EPISODES
+    assert len(rows) == SMOKE_EPISODES
     for row in rows:
         assert row["method"] == "cartesian:stretch_gain=1"
         assert json.loads(row["params"]) == {"stretch_gain": 1}
@@ -265,7 +265,7 @@ def test_a_plug_in_method_runs_through_the_job_and_its_report(tmp_path):
     with open(out / "results.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
     methods = [r["method"] for r in rows]
-    assert methods.count("plugin_methods:StraightLine:n_nodes=40") == rail.SMOKE_EPISODES
+    assert methods.count("plugin_methods:StraightLine:n_nodes=40") == SMOKE_EPISODES
     assert all(r["completed"] == "True" for r in rows)
     readme = (out / "README.md").read_text()
     assert "| plugin_methods:StraightLine:n_nodes=40 | StraightLine |" in readme

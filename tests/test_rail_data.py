@@ -80,12 +80,12 @@ def test_arrays_have_the_documented_shapes_and_are_finite(real_demos, skill):
 
 @pytest.mark.parametrize("skill", rail.SKILLS)
 def test_configurations_are_the_readme_object_placements(real_demos, skill):
-    groups = rail.configurations(real_demos[skill])
+    groups = rail.placements(real_demos[skill])
     references = rail.REFERENCE_OBJECT_POSITIONS[skill]
     assert sorted(groups) == list(range(len(references)))
     assert len(references) == (1 if skill == "WRITING" else 2)
     for configuration, demos in groups.items():
-        assert all(d.configuration == d.demo % len(references) for d in demos)
+        assert all(d.placement == d.demo % len(references) for d in demos)
         positions = np.array([d.obj_position for d in demos])
         # One object pose per configuration, the same for every user.
         assert np.ptp(positions, axis=0).max() == 0.0
@@ -215,7 +215,7 @@ def data_dir(tmp_path) -> Path:
 
 def test_synthetic_files_load(data_dir):
     demos = rail.load_skill(data_dir, "REACHING")
-    assert [(d.user, d.demo, d.configuration, d.start_pose) for d in demos] == [
+    assert [(d.user, d.demo, d.placement, d.start_pose) for d in demos] == [
         (1, 0, 0, 0),
         (1, 1, 1, 0),
         (1, 2, 0, 1),
@@ -223,7 +223,7 @@ def test_synthetic_files_load(data_dir):
     ]
     assert demos[0].pos.shape == (40, 3) and demos[0].raw_quat.shape == (50, 4)
     assert demos[0].source == data_dir / "REACHING" / "1.mat"
-    assert [len(g) for g in rail.configurations(demos).values()] == [3, 1]
+    assert [len(g) for g in rail.placements(demos).values()] == [3, 1]
     assert "user=1" in repr(demos[0]) and "array" not in repr(demos[0])
     assert [d.user for d in rail.load_skill(data_dir, "REACHING", users=[2])] == [2]
 
@@ -232,7 +232,7 @@ def test_configurations_refuses_mixed_skills(data_dir):
     demos = rail.load_skill(data_dir, "REACHING")
     other = dataclasses.replace(demos[0], skill="PUSHING")
     with pytest.raises(ValueError, match="one skill"):
-        rail.configurations([demos[0], other])
+        rail.placements([demos[0], other])
 
 
 # --------------------------------------------------------------------------------------------

@@ -13,6 +13,8 @@ from rerun.chunk import RrdReader
 from experiments import rail
 from experiments.cli import MethodSpec
 from experiments.data import rail as rail_data
+from experiments.protocols import rail as protocol_rail
+from experiments.protocols.rail import GROUPINGS, SMOKE_EPISODES, FitRecord, RailProtocol
 from experiments.running.episode_row import result_columns
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles
@@ -41,9 +43,10 @@ def test_bad_flags_name_the_flag(argv, message, capsys):
 
 
 def test_missing_data_directory_is_one_clear_message(tmp_path, capsys):
-    code = rail.main(["--skill", "press", "--data-dir", str(tmp_path / "nowhere")])
+    with pytest.raises(SystemExit) as info:
+        rail.main(["--skill", "press", "--data-dir", str(tmp_path / "nowhere")])
     err = capsys.readouterr().err
-    assert code == 1
+    assert info.value.code == 1
     assert "nowhere" in err and "no such directory" in err and "download" in err
     assert "Traceback" not in err
 
@@ -51,10 +54,10 @@ def test_missing_data_directory_is_one_clear_message(tmp_path, capsys):
 @needs_data
 def test_unseen_user_goal_comes_from_the_scene():
     demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2, 3])
-    config0 = rail_data.configurations(demos)[0]
+    config0 = rail_data.placements(demos)[0]
     train = [d for d in config0 if d.user in (1, 2)]
     unseen = next(d for d in config0 if d.user == 3)
-    goal = rail.scene_goal(train, unseen)
+    goal = protocol_rail.scene_goal(train, unseen)
     expected = unseen.obj_position + np.mean([d.pos[-1] - d.obj_position for d in train], axis=0)
     np.testing.assert_allclose(goal, expected)
     # The learned users' end points, relative to their objects, put it near user 3's own end.
@@ -72,7 +75,7 @@ def test_press_smoke_run_writes_results_and_a_readable_recording(tmp_path):
         reader = csv.DictReader(handle)
         assert tuple(reader.fieldnames) == result_columns("press")
         rows = list(reader)
-    assert len(rows) == rail.SMOKE_EPISODES
+    assert len(rows) == SMOKE_EPISODES
     for row in rows:
         assert row["reason"] == "" and row["completed"] == "True"
         assert 0 <= float(row["tracking_rms"]) < 0.002
@@ -85,7 +88,7 @@ def test_press_smoke_run_writes_results_and_a_readable_recording(tmp_path):
     for entity in entities - {"/"}:  # no trailing dots (dm_control's "ur5e/" frames)
         assert not any(part.endswith(".") for part in entity.split("/")), entity
     for row in rows:
-        root = (f"/press/start/config_{row['config']}/mc-elmap/user_{row['test_user']}/"
+        root = (f"/press/start/placement_{row['placement']}/mc-elmap/user_{row['test_user']}/"
                 f"demo_{row['demo']}")  # fmt: skip
         assert {f"{root}/{e}" for e in ("tip", "reproduction", "scene/static", "scene/moving",
                                          "joints", "events")} <= entities  # fmt: skip
@@ -113,7 +116,7 @@ def _fake_demos(skill: str, users=(1, 2, 3)):
     """Stand-ins with what the grouping reads: the RAIL layout of configurations and starts."""
     pooled = skill == "write"
     return [
-        SimpleNamespace(user=u, demo=k, configuration=0 if pooled else k % 2,
+        SimpleNamespace(user=u, demo=k, placement=0 if pooled else k % 2,
                         start_pose=k if pooled else k // 2)
         for u in users
         for k in range(6)
@@ -121,7 +124,7 @@ def _fake_demos(skill: str, users=(1, 2, 3)):
 
 
 def test_start_grouping_is_one_group_per_placement_and_start_pose():
-    groups = rail.training_groups("press", _fake_demos("press"), "start")
+    groups = protocol_rail.training_groups("press", _fake_demos("press"), "start")
     assert list(groups) == [(c, str(s)) for c in (0, 1) for s in range(3)]
     for (config, start), members in groups.items():
         assert [(d.user, d.demo) for d in members] == [(u, 2 * int(start) + config)
@@ -129,60 +132,60 @@ def test_start_grouping_is_one_group_per_placement_and_start_pose():
 
 
 def test_placement_grouping_is_one_group_per_placement_over_all_starts():
-    groups = rail.training_groups("push", _fake_demos("push"), "placement")
+    groups = protocol_rail.training_groups("push", _fake_demos("push"), "placement")
     assert list(groups) == [(0, "all"), (1, "all")]
     for (config, _), members in groups.items():
-        assert {d.configuration for d in members} == {config}
+        assert {d.placement for d in members} == {config}
         assert sorted({d.start_pose for d in members}) == [0, 1, 2]
         assert len(members) == 9
 
 
 def test_writing_pools_its_start_points_in_either_grouping():
-    for grouping in rail.GROUPINGS:
-        groups = rail.training_groups("write", _fake_demos("write"), grouping)
+    for grouping in GROUPINGS:
+        groups = protocol_rail.training_groups("write", _fake_demos("write"), grouping)
         assert list(groups) == [(0, "all")] and len(groups[0, "all"]) == 18
 
 
 def _options(tmp_path, skill="press", groupings=("start",), users=None, test_users=None,
-             methods=("cartesian",), smoke=False, configs=None):  # fmt: skip
-    return rail.JobOptions(
-        skill=skill, methods=tuple(MethodSpec(m) for m in methods), configs=configs,
-        users=users, test_users=test_users, data_dir=DATA, out=tmp_path, record=None, jobs=1,
-        seed=0, smoke=smoke, mode="kinematic", orientation="down", groupings=groupings,
+             methods=("cartesian",), smoke=False, placements=None):  # fmt: skip
+    return RailProtocol(
+        skill=skill, methods=tuple(MethodSpec(m) for m in methods), placements=placements,
+        users=users, test_users=test_users, seed=0, smoke=smoke, mode="kinematic",
+        orientation="down", groupings=groupings,
     )  # fmt: skip
 
 
 @needs_data
 def test_plan_fits_one_model_per_placement_and_start_pose(tmp_path):
     demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2])
-    specs, fits = rail.plan_episodes(_options(tmp_path, users=(1, 2)), demos)
+    specs, fits = protocol_rail.plan(_options(tmp_path, users=(1, 2)), demos)
     assert sorted(fits) == [("start", c, str(s), "cartesian") for c in (0, 1) for s in range(3)]
     for (_, config, start, _), fit in fits.items():
-        assert sorted((d.user, d.demo) for d in fit["train"]) == [
+        assert sorted((d.user, d.demo) for d in fit.train) == [
             (u, 2 * int(start) + config) for u in (1, 2)
         ]
     assert len(specs) == 12
     for spec in specs:
         assert (spec.group, spec.start_group) == ("start", str(spec.start_pose))
-        assert spec.demo % 2 == spec.config and spec.demo // 2 == spec.start_pose
-        assert spec.entity_path.startswith(f"press/start/config_{spec.config}/cartesian/")
+        assert spec.demo % 2 == spec.placement and spec.demo // 2 == spec.start_pose
+        assert spec.entity_path.startswith(f"press/start/placement_{spec.placement}/cartesian/")
 
 
 @needs_data
 def test_plan_placement_and_both_groupings(tmp_path):
     demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2])
-    _, fits = rail.plan_episodes(_options(tmp_path, users=(1, 2), groupings=("placement",)), demos)
+    _, fits = protocol_rail.plan(_options(tmp_path, users=(1, 2), groupings=("placement",)), demos)
     assert sorted(fits) == [
         ("placement", 0, "all", "cartesian"),
         ("placement", 1, "all", "cartesian"),
     ]
-    assert all(len(fit["train"]) == 6 for fit in fits.values())
-    specs, fits = rail.plan_episodes(
-        _options(tmp_path, users=(1, 2), groupings=rail.GROUPINGS, configs=(1,)), demos
+    assert all(len(fit.train) == 6 for fit in fits.values())
+    specs, fits = protocol_rail.plan(
+        _options(tmp_path, users=(1, 2), groupings=GROUPINGS, placements=(1,)), demos
     )
     assert sorted({k[0] for k in fits}) == ["placement", "start"] and len(fits) == 4
     assert sorted((s.group, s.test_user, s.demo) for s in specs) == sorted(
-        (g, u, d) for g in rail.GROUPINGS for u in (1, 2) for d in (1, 3, 5)
+        (g, u, d) for g in GROUPINGS for u in (1, 2) for d in (1, 3, 5)
     )
 
 
@@ -190,24 +193,25 @@ def test_plan_placement_and_both_groupings(tmp_path):
 def test_held_out_user_uses_the_model_of_its_own_start_pose(tmp_path):
     demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2, 3])
     options = _options(tmp_path, users=(1, 2), test_users=(3,))
-    specs, fits = rail.plan_episodes(options, demos)
+    specs, fits = protocol_rail.plan(options, demos)
     assert sorted((s.test_user, s.demo) for s in specs) == [(3, k) for k in range(6)]
     for spec in specs:
         demo = next(d for d in demos if (d.user, d.demo) == (3, spec.demo))
-        fit = fits["start", demo.configuration, str(demo.start_pose), "cartesian"]
+        fit = fits["start", demo.placement, str(demo.start_pose), "cartesian"]
         assert spec.start_group == str(demo.start_pose)
-        assert {d.start_pose for d in fit["train"]} == {demo.start_pose}
-        assert {d.user for d in fit["train"]} == {1, 2}
+        assert {d.start_pose for d in fit.train} == {demo.start_pose}
+        assert {d.user for d in fit.train} == {1, 2}
         np.testing.assert_allclose(spec.path[0], demo.pos[0], atol=1e-9)
-        np.testing.assert_allclose(spec.path[-1], rail.scene_goal(fit["train"], demo), atol=1e-9)
+        goal = protocol_rail.scene_goal(fit.train, demo)
+        np.testing.assert_allclose(spec.path[-1], goal, atol=1e-9)
 
 
 @needs_data
 def test_smoke_plans_the_first_group_only(tmp_path):
     demos = rail_data.load_skill(DATA, "PRESSING", users=[1, 2, 3])
-    specs, fits = rail.plan_episodes(_options(tmp_path, smoke=True), demos)
+    specs, fits = protocol_rail.plan(_options(tmp_path, smoke=True), demos)
     assert list(fits) == [("start", 0, "0", "cartesian")]
-    assert len(specs) == rail.SMOKE_EPISODES
+    assert len(specs) == SMOKE_EPISODES
 
 
 def test_summary_indexes_every_skill_run(tmp_path):
@@ -221,7 +225,9 @@ def test_summary_indexes_every_skill_run(tmp_path):
     assert rail.main(["summary", "--reports", str(tmp_path)]) == 0
     text = (tmp_path / "README.md").read_text()
     assert "| mc-elmap | 1/2 | 1/1 |" in text and "(press/README.md)" in text
-    assert rail.main(["summary", "--reports", str(tmp_path / "empty")]) == 1
+    with pytest.raises(SystemExit) as info:
+        rail.main(["summary", "--reports", str(tmp_path / "empty")])
+    assert info.value.code == 2
 
 
 def test_summary_puts_both_groupings_of_a_skill_side_by_side(tmp_path):
@@ -252,7 +258,9 @@ def test_without_data_the_job_downloads_first_and_says_how_when_offline(
         )
 
     monkeypatch.setattr(rail_data, "download", offline)
-    assert rail.main(["--skill", "press"]) == 1
+    with pytest.raises(SystemExit) as info:
+        rail.main(["--skill", "press"])
+    assert info.value.code == 1
     err = capsys.readouterr().err
     assert calls and "--data-dir" in err and "Traceback" not in err
 
@@ -260,7 +268,7 @@ def test_without_data_the_job_downloads_first_and_says_how_when_offline(
 def _outcome(group, start_group, method, config, user, success):
     from experiments.running.episodes import EpisodeOutcome
 
-    row = {"skill": "press", "config": config, "group": group, "start_group": start_group,
+    row = {"skill": "press", "placement": config, "group": group, "start_group": start_group,
            "method": method, "params": "{}", "test_user": user, "demo": config,
            "success": str(success), "completed": "True", "valid": str(success),
            "crashed": "False", "invalid_reason": "" if success else "3 IK failures", "reason": "",
@@ -276,13 +284,12 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
     demo = SimpleNamespace(pos=np.linspace([0.5, -0.3, 0.3], [0.7, -0.3, 0.1], 20))
     model = SimpleNamespace(weights_=[1.0, 0.0, 0.0])
     spec = "cartesian:stretch_gain=1"
-    fits = {
-        **{("start", c, str(s), spec): {"model": model, "train": [demo], "seconds": 0.01,
-                                        "params": {"stretch_gain": 1}}
-           for c in (0, 1) for s in range(3)},
-        **{("placement", c, "all", spec): {"model": model, "train": [demo] * 3, "seconds": 0.01,
-                                           "params": {"stretch_gain": 1}} for c in (0, 1)},
-    }  # fmt: skip
+    method = MethodSpec("cartesian", (("stretch_gain", 1),))
+    records = [*(FitRecord("start", c, str(s), method, model, (demo,), 0.01)
+                 for c in (0, 1) for s in range(3)),
+               *(FitRecord("placement", c, "all", method, model, (demo,) * 3, 0.01)
+                 for c in (0, 1))]  # fmt: skip
+    fits = {record.key: record for record in records}
     outcomes = [
         _outcome(g, s if g == "start" else "all", spec, c, u, g == "start" or u == 1)
         for g in ("start", "placement") for c in (0, 1) for s in ("0",) for u in (1, 2)
@@ -292,8 +299,8 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
                                  elapsed=1.0, ran=len(outcomes))  # fmt: skip
     rail_report.write_report(tmp_path, "press", outcomes, fits, facts)
     text = (tmp_path / "README.md").read_text()
-    header = ("| method | per start pose, config 0 | per start pose, config 1 | "
-              "per start pose, all | per placement, config 0 | per placement, config 1 | "
+    header = ("| method | per start pose, placement 0 | per start pose, placement 1 | "
+              "per start pose, all | per placement, placement 0 | per placement, placement 1 | "
               "per placement, all |")  # fmt: skip
     assert header in text
     assert f"| {spec} | 2/2 | 2/2 | 4/4 | 1/2 | 1/2 | 2/4 |" in text
@@ -301,7 +308,7 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
     assert '| {"stretch_gain": 1} |' in text
     assert "user 2 demo 0: invalid: 3 IK failures" in text
     assert rail_report._panel_title("start", spec, 0, fits) == (
-        f"{spec}\nconfiguration 0, per start pose (starts 0, 1, 2)"
+        f"{spec}\nplacement 0, per start pose (starts 0, 1, 2)"
     )
     assert rail_report._panel_title("placement", spec, 1, fits).endswith(", per placement")
 
@@ -327,4 +334,4 @@ def test_a_report_defines_its_terms_and_records_its_provenance(tmp_path):
     assert run["packages"]["mujoco"] == mujoco.__version__
     assert run["code_version"].startswith("0.") and run["date_utc"].endswith("+00:00")
     assert run["git_commit"] or run["mcelmap_version"]
-    assert run["machine"]["cpus"] >= 1 and run["episodes"] == rail.SMOKE_EPISODES
+    assert run["machine"]["cpus"] >= 1 and run["episodes"] == SMOKE_EPISODES

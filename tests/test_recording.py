@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 
 RATE_HZ = 30.0
 STEPS = 200
-PATHS = ("press/config_0/mc-elmap/user_1/demo_0", "press/config_0/uniform/user_1/demo_0")
+PATHS = ("press/placement_0/mc-elmap/user_1/demo_0", "press/placement_0/uniform/user_1/demo_0")
 # "ur5e/" is dm_control's name for the attachment frame of the robot (no geom of its own).
 MOVING_BODIES = ("ur5e/shoulder_link", "ur5e/forearm_link", "button/cap")
 STATIC_BODIES = ("world", "ur5e/", "ur5e/base", "table")
@@ -439,7 +439,7 @@ def test_default_blueprint_builds_for_one_and_many():
 
 
 def test_blueprint_has_a_tab_for_the_first_episodes_only(tmp_path):
-    paths = [f"press/config_0/m/user_{i}/demo_0" for i in range(MAX_EPISODE_TABS + 3)]
+    paths = [f"press/placement_0/m/user_{i}/demo_0" for i in range(MAX_EPISODE_TABS + 3)]
     with RunRecorder(tmp_path / "many.rrd") as recorder:
         for path in paths:
             recorder.log_episode(make_episode(path, steps=20))
@@ -479,7 +479,7 @@ def _file_size(path, episodes, **recorder_options) -> int:
 def test_a_press_episode_is_at_most_200_kb(tmp_path, record_property):
     """At the default rate and tolerances, each press-sized episode adds at most 200 kB to a
     recording, its tab of the blueprint included; its data alone is at most 150 kB."""
-    episodes = [press_sized_episode(f"press/start/config_0/m/user_1/demo_{i}") for i in range(3)]
+    episodes = [press_sized_episode(f"press/start/placement_0/m/user_1/demo_{i}") for i in range(3)]
     one = _file_size(tmp_path / "1.rrd", episodes[:1])
     three = _file_size(tmp_path / "3.rrd", episodes)
     data = _file_size(tmp_path / "data.rrd", episodes[:1], blueprint=rrb.Blueprint())
@@ -584,7 +584,7 @@ def test_bad_input_raises_value_error_naming_the_field(tmp_path, field):
 def test_overlapping_episode_paths_are_refused(tmp_path):
     with RunRecorder(tmp_path / "dup.rrd") as recorder:
         recorder.log_episode(make_episode(PATHS[0], steps=20))
-        for clash in (PATHS[0], PATHS[0] + "/retry", "press/config_0"):
+        for clash in (PATHS[0], PATHS[0] + "/retry", "press/placement_0"):
             with pytest.raises(ValueError, match="^path"):
                 recorder.log_episode(make_episode(clash, steps=20))
 

@@ -13,6 +13,7 @@ import envs
 from envs.skill import ReportColumn, SignalPlot, Skill, UnknownSkillError, get_skill, register
 from experiments import rail
 from experiments.data import rail as rail_data
+from experiments.protocols.rail import SMOKE_EPISODES
 from experiments.running.episode_row import BASE_COLUMNS, EpisodeRow, result_columns
 from experiments.running.results import ResultsTable
 
@@ -104,7 +105,7 @@ def test_a_skill_in_one_outside_file_runs_through_the_job_and_its_report(tmp_pat
         reader = csv.DictReader(handle)
         assert tuple(reader.fieldnames) == result_columns("hover")
         rows = list(reader)
-    assert len(rows) == rail.SMOKE_EPISODES
+    assert len(rows) == SMOKE_EPISODES
     assert {"final_distance", "lowest_tip", "entries", "entered"} <= set(rows[0])
     for row in rows:
         assert row["skill"] == "hover" and row["completed"] == "True"

@@ -79,7 +79,7 @@ def test_a_grid_expands_into_one_method_per_combination(tmp_path):
     path = tmp_path / "grid.toml"
     path.write_text("methods = ['mc-elmap']\n[grid.cartesian]\nstretch_gain = [0.1, 1.0]\n"
                     "bend_gain = [0.5]\n")  # fmt: skip
-    specs = [m.spec for m in sweep.load_sweep(path).methods]
+    specs = [m.spec for m in sweep.load_sweep(path).protocols[0].methods]
     assert specs == ["mc-elmap", "cartesian:bend_gain=0.5,stretch_gain=0.1",
                      "cartesian:bend_gain=0.5,stretch_gain=1.0"]  # fmt: skip
 

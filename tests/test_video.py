@@ -97,7 +97,7 @@ def test_a_video_embedded_in_a_recording(tmp_path):
     for k in range(12):
         writer.write(_gradient(k))
     writer.close()
-    episode = make_episode("press/config_0/m/user_1/demo_0", steps=12)
+    episode = make_episode("press/placement_0/m/user_1/demo_0", steps=12)
     episode = dataclasses.replace(episode, video=VideoFile(tmp_path / "clip.mp4", episode.times))
     with RunRecorder(tmp_path / "run.rrd") as recorder:
         recorder.log_episode(episode)

@@ -9,9 +9,9 @@ never copies the files into the repository; it reads them from the directory fou
 
 Each file holds the demonstrations of one user, preprocessed (``dataset``: trimmed, smoothed,
 resampled to 1000 samples) and raw (``datasetRaw``, about 100 Hz). :func:`load_skill` returns one
-:class:`Demonstration` per demonstration with both. Task configurations (where the object
-stands) alternate within a file: demonstrations 0, 2, 4 are configuration 0 and 1, 3, 5
-configuration 1; WRITING has a single configuration. Every problem with the data raises a
+:class:`Demonstration` per demonstration with both. Object placements (where the object
+stands) alternate within a file: demonstrations 0, 2, 4 are placement 0 and 1, 3, 5
+placement 1; WRITING has a single placement. Every problem with the data raises a
 :class:`RailDataError` (a ValueError) naming the path and saying how to get good data.
 
 Command line (wired into ``python -m experiments.rail download`` by :func:`add_download_arguments`
@@ -46,6 +46,7 @@ from experiments.data.download import (
     format_sha256sums,
     parse_sha256sums,
 )
+from experiments.errors import DataError
 from experiments.running.files import write_text_atomically
 
 logger = logging.getLogger(__name__)
@@ -118,10 +119,10 @@ REFERENCE_OBJECT_POSITIONS: Mapping[str, tuple[tuple[float, float, float], ...]]
         "WRITING": ((0.430, -0.555, -0.022),),
     }
 )
-"""The data README's object position (m, robot base frame) in each configuration of a skill:
-``REFERENCE_OBJECT_POSITIONS[skill][configuration]``. Its length is the number of configurations."""
+"""The data README's object position (m, robot base frame) in each placement of a skill:
+``REFERENCE_OBJECT_POSITIONS[skill][placement]``. Its length is the number of placements."""
 
-# How far (m) an object pose may sit from the README's position of its configuration before the
+# How far (m) an object pose may sit from the README's position of its placement before the
 # loader warns that the alternation rule may not hold for that file.
 _CONFIGURATION_TOLERANCE = 0.01
 # How far (m) the rows of an object-pose track may differ: the README says the pose is constant.
@@ -138,7 +139,7 @@ _REQUIRED_VARIABLES = ("dataset", "datasetRaw", "preprocessParam")
 # Errors
 
 
-class RailDataError(ValueError):
+class RailDataError(DataError, ValueError):
     """A problem with the RAIL data; the message names the path and how to get good data."""
 
     def __init__(self, message: str, path: Path | None = None):
@@ -200,10 +201,10 @@ class Demonstration:
         skill: one of :data:`SKILLS`.
         user: the user id, 1-based, as in the file name ``<SKILL>/<user>.mat``.
         demo: the index of the demonstration in the user's file, 0-based.
-        configuration: the task configuration (where the object stands), per the data README:
+        placement: the object placement (where the object stands), per the data README:
             ``demo % 2`` (0 for demonstrations 0, 2, 4; 1 for 1, 3, 5) for PRESSING, PUSHING,
             REACHING; always 0 for WRITING (one board pose). The README's position of the
-            object is ``REFERENCE_OBJECT_POSITIONS[skill][configuration]``.
+            object is ``REFERENCE_OBJECT_POSITIONS[skill][placement]``.
         start_pose: the start pose, read off the data (not in the README): for PRESSING,
             PUSHING and REACHING demonstrations (0, 1), (2, 3), (4, 5) start from the same
             place (within 4 cm), 20 cm or more from the other two, so ``start_pose = demo //
@@ -229,7 +230,7 @@ class Demonstration:
             consecutive samples may flip between q and -q.
         raw_obj: (7,) the object pose as ``datasetRaw`` stores it, same layout as ``obj``.
             It equals ``obj`` except in PRESSING, whose ``obj`` is rounded to 1 mm and whose
-            configuration-1 raw pose is (0.739, -0.243, 0.059), 3 cm from ``obj`` and the
+            placement-1 raw pose is (0.739, -0.243, 0.059), 3 cm from ``obj`` and the
             README's (0.727, -0.270, 0.057).
         preprocess: the file's preprocessing settings (``preprocessParam``: nbSamples,
             smoothLambda, startCut, endCut, ...), shared by the demonstrations of a file.
@@ -239,7 +240,7 @@ class Demonstration:
     skill: str
     user: int
     demo: int
-    configuration: int
+    placement: int
     start_pose: int
     time: np.ndarray = field(repr=False)
     pos: np.ndarray = field(repr=False)
@@ -431,19 +432,19 @@ def load_skill(
     return demos
 
 
-def configurations(demos: Iterable[Demonstration]) -> dict[int, list[Demonstration]]:
-    """The demonstrations grouped by task configuration, keys ascending, order kept.
+def placements(demos: Iterable[Demonstration]) -> dict[int, list[Demonstration]]:
+    """The demonstrations grouped by object placement, keys ascending, order kept.
 
-    Raises ValueError if ``demos`` mixes skills: configuration 0 of one skill has nothing to do
-    with configuration 0 of another.
+    Raises ValueError if ``demos`` mixes skills: placement 0 of one skill has nothing to do
+    with placement 0 of another.
     """
     demos = list(demos)
     skills = sorted({demo.skill for demo in demos})
     if len(skills) > 1:
-        raise ValueError(f"configurations() needs demonstrations of one skill, got {skills}")
+        raise ValueError(f"placements() needs demonstrations of one skill, got {skills}")
     groups: dict[int, list[Demonstration]] = {}
     for demo in demos:
-        groups.setdefault(demo.configuration, []).append(demo)
+        groups.setdefault(demo.placement, []).append(demo)
     return dict(sorted(groups.items()))
 
 
@@ -578,20 +579,20 @@ def _object_pose(track: np.ndarray, path: Path, label: str) -> np.ndarray:
     return pose
 
 
-def _configuration(skill: str, demo: int, obj: np.ndarray, path: Path) -> int:
+def _placement(skill: str, demo: int, obj: np.ndarray, path: Path) -> int:
     references = REFERENCE_OBJECT_POSITIONS[skill]
-    configuration = demo % len(references)
-    offset = float(np.linalg.norm(obj[:3] - np.asarray(references[configuration])))
+    placement = demo % len(references)
+    offset = float(np.linalg.norm(obj[:3] - np.asarray(references[placement])))
     if offset > _CONFIGURATION_TOLERANCE:
         logger.warning(
-            "%s: demonstration %d's object is %.3f m from the README's configuration %d position; "
+            "%s: demonstration %d's object is %.3f m from the README's placement %d position; "
             "the alternation rule may not hold for this file",
             path,
             demo,
             offset,
-            configuration,
+            placement,
         )
-    return configuration
+    return placement
 
 
 def _start_pose(skill: str, demo: int) -> int:
@@ -632,7 +633,7 @@ def _demonstration(
         skill=skill,
         user=user,
         demo=index,
-        configuration=_configuration(skill, index, obj, path),
+        placement=_placement(skill, index, obj, path),
         start_pose=_start_pose(skill, index),
         time=time,
         pos=motion["pos"],

@@ -1,4 +1,4 @@
-"""Letters on the whiteboard: the paper's real-robot experiment, in simulation.
+"""Letters on the whiteboard: the paper's real-robot experiment, in simulation, as a protocol.
 
 ``python -m experiments.rail --skill write --letter RShape [--method mc-elmap,cartesian]``
 
@@ -15,26 +15,31 @@ constraints), and draws it in :data:`LETTER_DURATION` seconds. The ink trace (th
 the pen touched the board) is scored against every demonstration on the board plane, in mm:
 Fréchet distance, angular similarity, and the jerk of the trace resampled to 100 points over a
 duration of 1 (the LASA experiment's convention); plus the pen-on-board fraction.
+
+:class:`LetterProtocol` is what decides the results (letter, methods, seed, mode, smoke);
+:func:`plan` fits and reproduces; :func:`run_letter` runs the episodes through the run layer
+(:class:`experiments.running.run.Run`) and writes the report
+(:mod:`experiments.reporting.letters`).
 """
 
 from __future__ import annotations
 
 import logging
-import sys
 import time
-from pathlib import Path
+from dataclasses import dataclass
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from experiments.data.rail import REFERENCE_OBJECT_POSITIONS  # noqa: E402
-from experiments.recording import selection as capture  # noqa: E402
-from experiments.running.code_version import code_version  # noqa: E402
-from experiments.running.episode_row import KEY_COLUMNS, result_columns  # noqa: E402
-from experiments.running.episodes import (  # noqa: E402
+from experiments.cli import MethodSpec
+from experiments.data.rail import REFERENCE_OBJECT_POSITIONS
+from experiments.errors import UsageError
+from experiments.protocols.rail import MODES, N_NODES
+from experiments.recording import selection
+from experiments.recording.capture import RunCapture
+from experiments.reporting.letters import number, write_letter_report
+from experiments.running.code_version import code_version
+from experiments.running.episode_row import KEY_COLUMNS, result_columns
+from experiments.running.episodes import (
     EpisodeOutcome,
     EpisodeSpec,
     crash_row,
@@ -42,14 +47,13 @@ from experiments.running.episodes import (  # noqa: E402
     plot_data_path,
     run_episodes,
 )
-from experiments.running.executor import INTERRUPT_EXIT_STATUS, Interrupted, local_executor  # noqa: E402
-from experiments.running.files import write_text_atomically  # noqa: E402
-from experiments.running.outputs import free_path  # noqa: E402
-from experiments.running.provenance import command_line, write_run_info  # noqa: E402
-from experiments.running.results import ResultsTable  # noqa: E402
-from mcelmap.baselines import make_method  # noqa: E402
-from mcelmap.lasa import load_shape, paper_constraints  # noqa: E402
-from mcelmap.metrics import angular_similarity, frechet, jerk, resample  # noqa: E402
+from experiments.running.executor import local_executor
+from experiments.running.provenance import command_line
+from experiments.running.results import ResultsTable
+from experiments.running.run import Run, RunOptions, is_crash
+from mcelmap.baselines import make_method
+from mcelmap.lasa import UnknownShapeError, load_shape, paper_constraints
+from mcelmap.metrics import angular_similarity, frechet, jerk, resample
 
 log = logging.getLogger(__name__)
 
@@ -76,11 +80,6 @@ def place_on_board(demos: list[np.ndarray]) -> list[np.ndarray]:
     return placed
 
 
-def letter_view(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Board points (K, >=2) m -> (horizontal, vertical) mm as the letter reads (-y, x)."""
-    return -1e3 * points[:, 1], 1e3 * points[:, 0]
-
-
 def ink_scores(ink: np.ndarray, demos: list[np.ndarray]) -> dict:
     """Scores of an ink trace (K, 3) m against the demonstrations (T, 3) m, on the board plane."""
     if len(ink) < 4:
@@ -96,129 +95,114 @@ def ink_scores(ink: np.ndarray, demos: list[np.ndarray]) -> dict:
 
 #: The columns that identify a letter episode.
 LETTER_KEY_COLUMNS = ("letter", *KEY_COLUMNS)
+#: The columns of a letter's results.csv.
+LETTER_COLUMNS = ("letter", *METRIC_COLUMNS[:3], *result_columns("write"))
 
 
-def run_letter(options) -> int:
-    """Fit, draw and score the letter for each method; write the report in ``options.out``.
-    Episodes already in its results.csv (same code) are skipped unless ``options.force``."""
-    demos = place_on_board(load_shape(options.letter))
+@dataclass(frozen=True)
+class LetterProtocol:
+    """What a letter run computes: the LASA ``letter``, the methods, the seed of the
+    randomised methods, the simulation mode, and whether it is a smoke run."""
+
+    letter: str
+    methods: tuple[MethodSpec, ...]
+    seed: int = 0
+    mode: str = "dynamic"
+    smoke: bool = False
+
+    @classmethod
+    def checked(cls, letter: str, methods, seed: int = 0, mode: str = "dynamic",
+                smoke: bool = False) -> LetterProtocol:  # fmt: skip
+        """The protocol, its letter checked against the LASA shapes (a :class:`UsageError`
+        naming ``--letter`` if it is not one)."""
+        try:
+            load_shape(letter)
+        except UnknownShapeError as exc:
+            raise UsageError(f"--letter: {exc}") from None
+        if mode not in MODES:
+            raise UsageError(f"--mode: {mode!r} is not one of {', '.join(MODES)}")
+        return cls(letter, tuple(methods), seed, mode, smoke)
+
+    @property
+    def skill(self) -> str:
+        return "write"
+
+    def describe(self) -> str:
+        """The options that decide the results, as text (names a run folder)."""
+        parts = [f"write letter={self.letter}", "method=" + "+".join(m.spec for m in self.methods)]
+        parts += [f"seed={self.seed}"] * (self.seed != 0) + [f"mode={self.mode}"] * (
+            self.mode != "dynamic")
+        return " ".join(parts + ["smoke"] * self.smoke)
+
+
+def plan(protocol: LetterProtocol) -> tuple[list[EpisodeSpec], list[np.ndarray]]:
+    """One episode per method: fitted to the letter's demonstrations on the board, reproduced
+    with the paper's constraints; and the demonstrations (the scores' references)."""
+    demos = place_on_board(load_shape(protocol.letter))
     times = np.linspace(0.0, LETTER_DURATION, len(demos[0]))
     constraints = paper_constraints(demos)
     specs = []
-    for method in options.methods:
+    for method in protocol.methods:
         started = time.perf_counter()
-        model = make_method(method.name, n_nodes=100, seed=options.seed, params=method.kwargs)
+        model = make_method(method.name, n_nodes=N_NODES, seed=protocol.seed,
+                            params=method.kwargs)  # fmt: skip
         model.fit(demos)
         path = model.reproduce(constraints)
         specs.append(
             EpisodeSpec(
-                skill="write", config=0, method=method.spec, params=method.params_json,
+                skill="write", placement=0, method=method.spec, params=method.params_json,
                 train_users=(), test_user=0, demo=0,
                 start_pose=0, path=path, obj=BOARD_POSE, demo_times=(times,), quats=None,
-                demonstration=demos[0], mode=options.mode, short=options.smoke,
-                record=options.record is not None,
-                fit_seconds=time.perf_counter() - started, seed=options.seed,
+                demonstration=demos[0], mode=protocol.mode, smoke=protocol.smoke,
+                record=False, fit_seconds=time.perf_counter() - started, seed=protocol.seed,
                 code_version=code_version(),
             )
         )  # fmt: skip
-    specs = capture.select(options, specs)  # --record-episodes, --video
-    columns = ("letter", *METRIC_COLUMNS[:3], *result_columns("write"))
-    table = ResultsTable(options.out / "results.csv", columns, LETTER_KEY_COLUMNS)
-    keys = [table.key({"letter": options.letter, **spec.identity()}) for spec in specs]
-    todo = [i for i, key in enumerate(keys) if options.force or not table.done(key)]
-    recordings = []
+    return specs, demos
+
+
+def run_letter(protocol: LetterProtocol, options: RunOptions) -> int:
+    """Fit, draw and score the letter for each method; write the report in ``options.out``.
+    Episodes already in its results.csv (same code) are skipped unless ``options.force``."""
+    specs, demos = plan(protocol)
+    specs = selection.select(options, specs)  # --record-episodes, --video
+    table = ResultsTable(options.out / "results.csv", LETTER_COLUMNS, LETTER_KEY_COLUMNS,
+                         is_crash=is_crash)  # fmt: skip
+    argv = [*options.argv, *(["--out", str(options.out)] * ("--out" not in options.argv))]
+    ranks = {method.spec: i for i, method in enumerate(protocol.methods)}
+
+    def order(row: dict) -> tuple:  # the protocol's methods first, in its order
+        return ranks.get(row["method"], len(ranks)), row["method"], row["code_version"]
+
+    run = Run(table, order, command_line("rail", argv), "episodes", options.force,
+              options.drop_other_versions)  # fmt: skip
+    keys = [table.key({"letter": protocol.letter, **spec.identity()}) for spec in specs]
+    todo = run.pending(keys)
 
     def scored(outcome: EpisodeOutcome) -> dict:
         ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))
-        return {**outcome.row, "letter": options.letter, **ink_scores(ink, demos)}
+        return {**outcome.row, "letter": protocol.letter, **ink_scores(ink, demos)}
 
-    def kept(outcome: EpisodeOutcome) -> None:
-        if outcome.recording is not None:
-            recordings.append(outcome.recording)
-
-    try:
-        run_episodes([specs[i] for i in todo], [keys[i] for i in todo], table, options.out,
-                     local_executor(options.jobs), f"{options.letter} on the board",
-                     on_outcome=kept, row_of=scored,
+    with RunCapture(options, "mcelmap-letters", any(specs[i].record for i in todo)) as capture:
+        run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
+                     local_executor(options.jobs), f"{protocol.letter} on the board",
+                     on_outcome=capture.log, row_of=scored,
                      crash_of=lambda spec, reason: {**crash_row(spec, reason),
-                                                    "letter": options.letter})  # fmt: skip
-    except Interrupted as stop:
-        table.save()
-        print(f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} episodes "
-              f"kept in {table.path}", file=sys.stderr)  # fmt: skip
-        return INTERRUPT_EXIT_STATUS
-    if options.drop_other_versions:
-        table.drop_other_versions(code_version())
-    table.save()
-    if options.record is not None and recordings:
-        from experiments.recording.recorder import RunRecorder
-
-        with RunRecorder(free_path(options.record), application_id="mcelmap-letters") as recorder:
-            for recording in recordings:
-                recorder.log_episode(recording)
+                                                    "letter": protocol.letter})  # fmt: skip
+    run.finish()
     rows = [table.get(key) for key in keys]
-    outcomes = [load_outcome(table.get(key), plot_data_path(options.out, key)) for key in keys]
-    write_letter_report(options.out, options.letter, command_line("rail", options.argv), rows,
-                        outcomes, demos)  # fmt: skip
-    write_run_info(options.out, "rail", options.argv, letter=options.letter,
+    outcomes = [load_outcome(row, plot_data_path(options.out, key))
+                for row, key in zip(rows, keys, strict=True)]  # fmt: skip
+    write_letter_report(options.out, protocol.letter, command_line("rail", options.argv), rows,
+                        outcomes, demos, LETTER_SIZE, LETTER_DURATION)  # fmt: skip
+    run.write_info(options.out, "rail", options.argv, letter=protocol.letter,
                    methods=[r["method"] for r in rows])  # fmt: skip
     for row in rows:
         print(
             f"{row['method']:<10} success {row['success']:<5} pen on "
-            f"{_number(row['pen_on_fraction']):.2f}  Fréchet {_number(row['ink_frechet_mm']):.2f} "
-            f"mm  angular {_number(row['ink_angular']):.3f} rad  jerk "
-            f"{_number(row['ink_jerk']):.3g}" + (f"  ({row['reason']})" if row["reason"] else "")
+            f"{number(row['pen_on_fraction']):.2f}  Fréchet {number(row['ink_frechet_mm']):.2f} "
+            f"mm  angular {number(row['ink_angular']):.3f} rad  jerk "
+            f"{number(row['ink_jerk']):.3g}" + (f"  ({row['reason']})" if row["reason"] else "")
         )
     print(f"wrote {options.out}/")
     return 0
-
-
-def _number(cell: str) -> float:
-    """A results cell as a number (NaN when empty: a crashed episode has no scores)."""
-    return float(cell) if cell not in ("", None) else float("nan")
-
-
-def write_letter_report(
-    out: Path, letter: str, command: str, rows: list[dict], outcomes: list[EpisodeOutcome], demos
-) -> None:
-    """README.md and ink.png of ``out``: the ink of every method (``rows``, their ``outcomes``)
-    against the LASA ``letter``'s demonstrations ``demos``; ``command`` rebuilt it."""
-
-    fig, axes = plt.subplots(1, len(outcomes), figsize=(5 * len(outcomes), 5), squeeze=False)
-    for ax, outcome, row in zip(axes[0], outcomes, rows, strict=True):
-        for demo in demos:
-            ax.plot(*letter_view(demo), color="0.8", lw=1)
-        ax.plot(*letter_view(outcome.path), color="tab:blue", lw=1, alpha=0.6, label="path")
-        ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))
-        if len(ink):
-            ax.plot(*letter_view(ink), ".", color="tab:red", ms=1.5, label="ink")
-        ax.set_title(f"{row['method']}: Fréchet {_number(row['ink_frechet_mm']):.1f} mm, "
-                     f"pen on {_number(row['pen_on_fraction']):.0%}")  # fmt: skip
-        ax.set_aspect("equal")
-        ax.set_xlabel("-y (mm)")
-        ax.set_ylabel("x (mm)")
-        ax.legend(fontsize=8)
-    fig.suptitle(f"LASA {letter} written on the board (demonstrations in grey)")
-    fig.tight_layout()
-    fig.savefig(out / "ink.png", dpi=110)
-    plt.close(fig)
-
-    header = ["method", "success", "pen on board", "Fréchet (mm)", "angular (rad)", "jerk",
-              "tracking RMS (mm)", "stopped or invalid"]  # fmt: skip
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    for r in rows:
-        cells = [r["method"], r["success"], f"{_number(r['pen_on_fraction']):.2f}",
-                 f"{_number(r['ink_frechet_mm']):.2f}", f"{_number(r['ink_angular']):.3f}",
-                 f"{_number(r['ink_jerk']):.3g}", f"{1e3 * _number(r['tracking_rms']):.2f}",
-                 "; ".join(t for t in (r["reason"], r["invalid_reason"]) if t)]  # fmt: skip
-        lines.append("| " + " | ".join(cells) + " |")
-    write_text_atomically(
-        out / "README.md",
-        f"# {letter} on the whiteboard\n\nRebuilt by `{command}`. The LASA "
-        f"demonstrations are scaled to {100 * LETTER_SIZE:.0f} cm and laid on the board; each "
-        f"method's path is drawn with the spring-loaded pen on the simulated UR5e in "
-        f"{LETTER_DURATION:.0f} s, and its ink trace is scored against the demonstrations (mm, "
-        f"on the board plane; see `experiments/protocols/letters.py`).\n\n"
-        + "\n".join(lines)
-        + "\n\n![ink](ink.png)\n",
-    )

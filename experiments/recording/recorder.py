@@ -4,7 +4,7 @@ This module takes plain numpy data (no MuJoCo, dm_control, ``envs`` or ``mcelmap
 writes it to a Rerun recording file, with a default blueprint saved into the same file::
 
     with RunRecorder("reports/press.rrd") as recorder:
-        recorder.log_episode(EpisodeRecording(path="press/config_0/mc-elmap/user_1/demo_0", ...))
+        recorder.log_episode(EpisodeRecording(path="press/placement_0/mc-elmap/user_1/demo_0", ...))
 
 Entity layout, one subtree per episode under its ``path``. Per-step data is on two timelines:
 ``sim_time`` (a duration timeline, seconds of simulation time) and ``frame`` (a sequence
@@ -214,7 +214,7 @@ class EpisodeRecording:
     S is the number of recorded steps, B the number of bodies, J the number of joints.
 
     Attributes:
-        path: entity subtree of this episode, e.g. ``"press/config_0/mc-elmap/user_1/demo_0"``;
+        path: entity subtree of this episode, e.g. ``"press/placement_0/mc-elmap/user_1/demo_0"``;
             parts of letters, digits, ``_``, ``-`` and ``.``, separated by ``/``.
         times: (S,) s, simulation time of each recorded step, strictly increasing (at ns
             resolution, the timeline's). Step i is frame i on the ``frame`` timeline.

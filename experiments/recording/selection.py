@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from experiments.cli import fail
+from experiments.errors import UsageError
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +27,7 @@ SELECTION_HELP = (
     "*, e.g. 1:0, 2:*, *:3); N or N-M (the N-th to M-th episode the run plans, from 0, in "
     "plan order: grouping, placement, start pose, method, demonstration); or a glob over the "
     "episode's entity path, with at least one / or * (fnmatch: * crosses /), e.g. "
-    "'*/mc-elmap/*' or 'press/start/config_1/*'"
+    "'*/mc-elmap/*' or 'press/start/placement_1/*'"
 )
 
 _USER_DEMO = re.compile(r"(\d+|\*):(\d+|\*)")
@@ -99,7 +99,7 @@ def parse_selection(text: str | None, flag: str = "--record-episodes") -> Episod
     try:
         return parse_episode_selection(text)
     except SelectionError as exc:
-        raise fail(f"{flag}: {exc}") from None
+        raise UsageError(f"{flag}: {exc}") from None
 
 
 def select(options, specs: Sequence) -> list:
@@ -135,6 +135,6 @@ def select(options, specs: Sequence) -> list:
 def video_name(entity_path: str) -> str:
     """The MP4 file name of the episode at ``entity_path``: its parts joined by ``__``, any
     character but letters, digits, ``_``, ``-`` and ``.`` made ``_``, e.g.
-    ``press__start__config_0__mc-elmap__user_1__demo_0.mp4``."""
+    ``press__start__placement_0__mc-elmap__user_1__demo_0.mp4``."""
     parts = [re.sub(r"[^A-Za-z0-9_.\-]", "_", part) for part in entity_path.strip("/").split("/")]
     return "__".join(part.strip(".") or "_" for part in parts) + ".mp4"

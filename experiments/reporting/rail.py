@@ -19,8 +19,8 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
 from envs.skill import Skill, get_skill  # noqa: E402
-from experiments.rail import ALL_STARTS  # noqa: E402
-from experiments.rail import GROUPINGS as JOB_GROUPINGS  # noqa: E402
+from experiments.protocols.rail import ALL_STARTS  # noqa: E402
+from experiments.protocols.rail import GROUPINGS as PROTOCOL_GROUPINGS  # noqa: E402
 from experiments.reporting.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
 from experiments.running.episodes import EpisodeOutcome  # noqa: E402
 from experiments.running.files import write_text_atomically  # noqa: E402
@@ -50,9 +50,9 @@ class RunFacts:
     record: Path | None = None
 
 
-#: Training groupings (``--group`` of :mod:`experiments.rail`) in report order, with the words
-#: the tables and panel titles use; ``""`` is a run without groupings (older results, letters).
-GROUPINGS = (*JOB_GROUPINGS, "")
+#: The groupings a report shows, in order: the protocol's, then ``""``, a run without
+#: groupings (letters); with the words the tables and panel titles use.
+REPORT_GROUPINGS = (*PROTOCOL_GROUPINGS, "")
 GROUP_TITLES = {
     "start": "per start pose",
     "placement": "per placement",
@@ -66,7 +66,7 @@ GROUP_HEADINGS = {
 
 
 def _group_rank(group: str) -> int:
-    return GROUPINGS.index(group) if group in GROUPINGS else len(GROUPINGS)
+    return REPORT_GROUPINGS.index(group) if group in REPORT_GROUPINGS else len(REPORT_GROUPINGS)
 
 
 def _row_group(row: dict) -> str:
@@ -76,18 +76,18 @@ def _row_group(row: dict) -> str:
 def _groups(
     outcomes: list[EpisodeOutcome],
 ) -> dict[tuple[str, str, int], list[EpisodeOutcome]]:
-    """The outcomes per panel: (grouping, method spec, configuration), in report order."""
+    """The outcomes per panel: (grouping, method spec, placement), in report order."""
     groups: dict[tuple[str, str, int], list[EpisodeOutcome]] = defaultdict(list)
     for outcome in outcomes:
         row = outcome.row
-        groups[_row_group(row), row["method"], int(row["config"])].append(outcome)
+        groups[_row_group(row), row["method"], int(row["placement"])].append(outcome)
     return dict(sorted(groups.items(), key=lambda kv: (_group_rank(kv[0][0]), *kv[0][1:])))
 
 
-def _panel_title(group: str, method: str, config: int, fits: dict | None = None) -> str:
-    """``method`` over ``configuration c, <grouping>`` (two lines: specs can be long)."""
-    where = f"configuration {config}"
-    starts = sorted({s for (g, c, s, m) in fits or {} if (g, c, m) == (group, config, method)})
+def _panel_title(group: str, method: str, placement: int, fits: dict | None = None) -> str:
+    """``method`` over ``placement c, <grouping>`` (two lines: specs can be long)."""
+    where = f"placement {placement}"
+    starts = sorted({s for (g, c, s, m) in fits or {} if (g, c, m) == (group, placement, method)})
     if group == "start" and starts == [ALL_STARTS]:
         where += ", one model over all starts"
     elif group == "start" and starts:
@@ -121,16 +121,16 @@ def _success(rows: list[dict]) -> str:
 def summary_rows(
     outcomes: list[EpisodeOutcome], skill: Skill, with_group: bool = True
 ) -> list[dict]:
-    """One row per (grouping, method, configuration): success, tracking, contacts, and the
+    """One row per (grouping, method, placement): success, tracking, contacts, and the
     skill's own column (``skill.report_column``)."""
     column = skill.report_column
     rows = []
-    for (group, method, config), members in _groups(outcomes).items():
+    for (group, method, placement), members in _groups(outcomes).items():
         r = [o.row for o in members]
         entry = {"group": group} if with_group else {}
         entry |= {
             "method": method,
-            "config": config,
+            "placement": placement,
             "models": len({x.get("start_group", ALL_STARTS) for x in r}),
             "episodes": len(r),
             "success": _success(r),
@@ -148,23 +148,24 @@ def summary_rows(
 
 
 def success_rows(rows: list[dict]) -> list[dict]:
-    """Success per method with the groupings side by side: per configuration and in total.
+    """Success per method with the groupings side by side: per placement and in total.
 
     ``rows`` are results.csv rows (or outcome rows) of one skill, any mix of groupings."""
     groups = sorted({_row_group(r) for r in rows}, key=_group_rank)
-    configs = sorted({int(r["config"]) for r in rows})
+    placements = sorted({int(r["placement"]) for r in rows})
     cells: dict[tuple[str, str, int | None], list[dict]] = defaultdict(list)
     for r in rows:
-        for config in (int(r["config"]), None):
-            cells[r["method"], _row_group(r), config].append(r)
+        for placement in (int(r["placement"]), None):
+            cells[r["method"], _row_group(r), placement].append(r)
     table = []
     for method in sorted({r["method"] for r in rows}):
         entry = {"method": method}
         for group in groups:
             label = GROUP_TITLES.get(group, group) or "success"
-            columns = [(f"{label}, config {c}", c) for c in configs] if len(configs) > 1 else []
-            for name, config in [*columns, (label if len(configs) == 1 else f"{label}, all", None)]:
-                members = cells.get((method, group, config), [])
+            several = len(placements) > 1
+            columns = [(f"{label}, placement {c}", c) for c in placements] if several else []
+            for name, placement in [*columns, (f"{label}, all" if several else label, None)]:
+                members = cells.get((method, group, placement), [])
                 entry[name] = _success(members) if members else ""
         table.append(entry)
     return table
@@ -181,7 +182,7 @@ def markdown_table(rows: list[dict]) -> str:
 
 def summary_table(outcomes: list[EpisodeOutcome], skill: Skill) -> str:
     """The end-of-run table: success, tracking error, contacts and the skill's column per
-    grouping, method and configuration."""
+    grouping, method and placement."""
     return markdown_table(summary_rows(outcomes, skill))
 
 
@@ -231,24 +232,24 @@ def _panel_grid(n_panels: int, size: tuple[float, float], projection: str | None
     return fig, axes
 
 
-def _learned(fits: dict, group: str, method: str, config: int) -> list:
+def _learned(fits: dict, group: str, method: str, placement: int) -> list:
     """The demonstrations the models of one panel learned from (all its start groups)."""
     return [
         demo
         for (g, c, _, m), fit in sorted(fits.items())
-        if (g, m, c) == (group, method, config)
-        for demo in fit["train"]
+        if (g, m, c) == (group, method, placement)
+        for demo in fit.train
     ]
 
 
 def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
-    """One 3D panel per (grouping, method, configuration): demonstrations, planned and executed
+    """One 3D panel per (grouping, method, placement): demonstrations, planned and executed
     paths."""
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 4.0), projection="3d")
-    for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+    for ax, ((group, method, placement), members) in zip(axes, groups.items(), strict=True):
         # Every 5th sample of a demonstration (1000 samples, 0.5 mm apart): the same drawing.
-        demos = _joined([demo.pos[::5] for demo in _learned(fits, group, method, config)])
+        demos = _joined([demo.pos[::5] for demo in _learned(fits, group, method, placement)])
         planned = _joined([outcome.path for outcome in members])
         tips = _joined([o.series["tip"] for o in members if "tip" in o.series])
         for curve, style in ((demos, dict(color="0.8", lw=0.6)),
@@ -256,7 +257,7 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
                              (tips, dict(color="tab:red", lw=0.6, ls=":"))):  # fmt: skip
             if len(curve):
                 ax.plot(*curve.T, **style)
-        ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
+        ax.set_title(_panel_title(group, method, placement, fits), fontsize=8)
         ax.set_xlabel("x (m)", fontsize=7)
         ax.set_ylabel("y (m)", fontsize=7)
         ax.set_zlabel("z (m)", fontsize=7)
@@ -274,14 +275,14 @@ def plot_paths(outcomes: list[EpisodeOutcome], fits: dict, path: Path) -> None:
 
 
 def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=None) -> None:
-    """One panel per (grouping, method, configuration): the skill's signal (``skill.signal``)
+    """One panel per (grouping, method, placement): the skill's signal (``skill.signal``)
     of every episode; a series with columns (press: the travel of each cap) draws the first
     solid and the second dashed; the signal's threshold dotted."""
     signal = skill.signal
     key, label, scale = signal.series, signal.label, signal.scale
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.2, 3.0))
-    for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+    for ax, ((group, method, placement), members) in zip(axes, groups.items(), strict=True):
         # One collection per line style, a colour per episode: one artist for the panel.
         curves: dict[str, list[np.ndarray]] = defaultdict(list)
         colours: dict[str, list[str]] = defaultdict(list)
@@ -302,7 +303,7 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=
         ax.autoscale_view()
         if signal.threshold is not None:
             ax.axhline(scale * signal.threshold, color="k", lw=0.6, ls=":")
-        ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
+        ax.set_title(_panel_title(group, method, placement, fits), fontsize=8)
         ax.set_xlabel("time (s)", fontsize=8)
         ax.set_ylabel(label, fontsize=8)
         ax.tick_params(labelsize=7)
@@ -313,26 +314,26 @@ def plot_signals(outcomes: list[EpisodeOutcome], skill: Skill, path: Path, fits=
 
 
 def plot_success(outcomes: list[EpisodeOutcome], path: Path) -> None:
-    """Success rate per method, one bar per configuration; one panel per grouping, side by
+    """Success rate per method, one bar per placement; one panel per grouping, side by
     side."""
     groups = _groups(outcomes)
     groupings = sorted({g for g, _, _ in groups}, key=_group_rank)
     methods = sorted({m for _, m, _ in groups})
-    configs = sorted({c for _, _, c in groups})
-    width = 0.8 / len(configs)
+    placements = sorted({c for _, _, c in groups})
+    width = 0.8 / len(placements)
     panel_width = max(5.0, 0.8 * len(methods))
     fig, axes = plt.subplots(1, len(groupings), figsize=(panel_width * len(groupings), 4.2),
                              sharey=True, squeeze=False)  # fmt: skip
     for ax, grouping in zip(axes[0], groupings, strict=True):
-        for k, config in enumerate(configs):
+        for k, placement in enumerate(placements):
             rates = [
-                np.mean([_is_true(o.row["success"]) for o in groups[grouping, m, config]])
-                if (grouping, m, config) in groups
+                np.mean([_is_true(o.row["success"]) for o in groups[grouping, m, placement]])
+                if (grouping, m, placement) in groups
                 else 0.0
                 for m in methods
             ]
             ax.bar(np.arange(len(methods)) + k * width, rates, width,
-                   label=f"configuration {config}")  # fmt: skip
+                   label=f"placement {placement}")  # fmt: skip
         ax.set_xticks(np.arange(len(methods)) + 0.4 - width / 2, methods, rotation=45, ha="right",
                       fontsize=7)  # fmt: skip
         ax.set_ylim(0, 1)
@@ -342,23 +343,23 @@ def plot_success(outcomes: list[EpisodeOutcome], path: Path) -> None:
     axes[0][0].set_ylabel("success rate (fraction of episodes)")
     for ax in axes[0]:
         ax.set_xlabel("method")
-    _figure_title(fig, "Successful episodes per method and object placement (configuration)")
+    _figure_title(fig, "Successful episodes per method and object placement (placement)")
     fig.savefig(path, dpi=100)
     plt.close(fig)
 
 
 def plot_ink(outcomes: list[EpisodeOutcome], path: Path, fits=None) -> None:
-    """One panel per (grouping, method, configuration): the test demonstrations and the ink."""
+    """One panel per (grouping, method, placement): the test demonstrations and the ink."""
     groups = _groups(outcomes)
     fig, axes = _panel_grid(len(groups), (4.0, 4.0))
-    for ax, ((group, method, config), members) in zip(axes, groups.items(), strict=True):
+    for ax, ((group, method, placement), members) in zip(axes, groups.items(), strict=True):
         demos = _joined([o.demonstration[:, :2] for o in members])
         ink = _joined([np.asarray(o.series["ink"])[:, :2] for o in members if "ink" in o.series])
         if len(demos):
             ax.plot(*demos.T, color="0.8", lw=0.8)
         if len(ink):
             ax.plot(*ink.T, ".", color="tab:red", ms=0.8)
-        ax.set_title(_panel_title(group, method, config, fits), fontsize=8)
+        ax.set_title(_panel_title(group, method, placement, fits), fontsize=8)
         ax.set_aspect("equal")
         ax.set_xlabel("x (m)", fontsize=8)
         ax.set_ylabel("y (m)", fontsize=8)
@@ -405,11 +406,11 @@ def method_rows(fits: dict) -> list[dict]:
         if spec in seen:
             continue
         seen.add(spec)
-        model = fit["model"]
+        model = fit.model
         rows.append({
             "method": spec,
             "class": type(model).__name__,
-            "params": json.dumps(fit.get("params") or {}, sort_keys=True, default=repr),
+            "params": json.dumps(fit.method.kwargs, sort_keys=True, default=repr),
             "constructor (non-default)": f"`{type(model).__name__}({_changed_parameters(model)})`",
         })  # fmt: skip
     return rows
@@ -426,14 +427,14 @@ def _grouping_text(skill: Skill, groupings: tuple[str, ...]) -> str:
             )
         elif grouping == "start":
             lines.append(
-                "- `--group start` (the paper's protocol): one model per task configuration "
+                "- `--group start` (the paper's protocol): one model per task placement "
                 "(object placement) and start pose, fitted to the training users' "
                 "demonstrations from that start; each test demonstration is reproduced by the "
                 "model of its own placement and start pose."
             )
         else:
             lines.append(
-                "- `--group placement`: one model per task configuration over the "
+                "- `--group placement`: one model per task placement over the "
                 "demonstrations from all three start poses (a harder generalisation: one model "
                 "serves starts 20 cm or more apart)."
             )
@@ -516,8 +517,8 @@ def write_report(
     out: Path, skill: Skill | str, outcomes: list[EpisodeOutcome], fits: dict, run: RunFacts
 ) -> None:
     """README.md and the figures of ``out`` for ``skill`` from ``outcomes`` (every row of the
-    current code there) and ``fits`` (keyed by (grouping, configuration, start group, method
-    spec): ``{"model", "train", "seconds", "params"}``); ``run`` says how they were made."""
+    current code there) and ``fits`` (keyed by (grouping, placement, start group, method
+    spec): :class:`experiments.protocols.rail.FitRecord`); ``run`` says how they were made."""
     skill = get_skill(skill)
     outcomes = label_settings(outcomes)
     ran = run.ran
@@ -530,21 +531,21 @@ def write_report(
         plot_ink(outcomes, out / "ink.png", fits)
         figures.append("ink.png")
     fit_rows = [
-        {"group": g, "method": m, "config": c, "start pose": s,
-         "demonstrations": len(v["train"]), "fit seconds": f"{v['seconds']:.3f}",
-         **fit_table_cells(fit_summary(v["model"])), "EM iterations": _em_text(v["model"])}
+        {"group": g, "method": m, "placement": c, "start pose": s,
+         "demonstrations": len(v.train), "fit seconds": f"{v.seconds:.3f}",
+         **fit_table_cells(fit_summary(v.model)), "EM iterations": _em_text(v.model)}
         for (g, c, s, m), v in sorted(fits.items(), key=lambda kv: (_group_rank(kv[0][0]),
                                                                     kv[0][3], *kv[0][1:3]))
     ]  # fmt: skip
     failures = sorted(
         (o.row for o in outcomes if o.row["reason"] or _invalid_text(o.row)),
-        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["config"], r["test_user"],
+        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["placement"], r["test_user"],
                        r["demo"]),
     )  # fmt: skip
     failure_text = (
         "\n".join(
             f"- {r['method']}, {GROUP_TITLES.get(_row_group(r), '') or 'model'} "
-            f"(configuration {r['config']}, start group {r.get('start_group', 'all')}), user "
+            f"(placement {r['placement']}, start group {r.get('start_group', 'all')}), user "
             f"{r['test_user']} demo {r['demo']}: "
             + "; ".join(t for t in (r["reason"], _invalid_text(r)) if t)
             for r in failures

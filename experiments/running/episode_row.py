@@ -18,10 +18,11 @@ from envs.skill import get_skill
 class EpisodeRow:
     """One episode's row.
 
-    Identity: ``skill``, ``config`` (placement), ``group`` (training grouping, "" outside the
-    RAIL job), ``start_group`` (the start pose the model was fitted to, or "all"), ``method``
-    (canonical spec), ``params`` (JSON), ``train_users`` (space separated), ``test_user``,
-    ``demo``, ``start_pose``, ``mode``, ``orientation``, ``smoke``, ``seed``,
+    Identity: ``skill``, ``placement`` (the object placement), ``group`` (training grouping,
+    "" outside the RAIL job), ``start_group`` (the start pose the model was fitted to, or
+    "all"), ``method`` (canonical spec), ``params`` (JSON), ``train_users`` (space
+    separated), ``test_user``, ``demo``, ``start_pose``, ``mode``, ``orientation``, ``smoke``,
+    ``seed``,
     ``code_version``.
 
     Outcome (None: not measured, an empty cell): ``success``, ``valid``,
@@ -33,7 +34,7 @@ class EpisodeRow:
     """
 
     skill: str
-    config: int
+    placement: int
     group: str
     start_group: str
     method: str
@@ -83,7 +84,7 @@ BASE_COLUMNS = tuple(f.name for f in dataclasses.fields(EpisodeRow) if f.name !=
 #: The columns that identify an episode: a rerun skips an episode whose key is in results.csv
 #: (unless that row is a crash) and replaces its row when it runs it again.
 KEY_COLUMNS = (
-    "skill", "group", "config", "start_group", "start_pose", "method", "train_users",
+    "skill", "group", "placement", "start_group", "start_pose", "method", "train_users",
     "test_user", "demo", "seed", "mode", "orientation", "smoke", "code_version",
 )  # fmt: skip
 #: The identity fields (a spec's part of a row): everything before ``success``.

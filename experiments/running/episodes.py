@@ -31,7 +31,7 @@ from envs.trajectory import resample_quaternions
 from experiments.recording.recorder import EpisodeRecording, SceneGeom, VideoFile
 from experiments.running.episode_row import EpisodeRow
 from experiments.running.executor import Executor
-from experiments.running.results import ResultsTable
+from experiments.running.run import Run, crash_reason
 
 log = logging.getLogger(__name__)
 
@@ -54,13 +54,13 @@ class EpisodeSpec:
     ``demonstration`` (T, 3) m the test demonstration itself (drawn in the recording).
     ``method`` is the method's canonical spec (``name`` or ``name:key=value,...``) and
     ``params`` its parameters as JSON. ``group`` is the training grouping (``"start"``: one
-    model per configuration and start pose; ``"placement"``: one per configuration; ``""``
+    model per placement and start pose; ``"placement"``: one per placement; ``""``
     outside the RAIL job) and ``start_group`` the start pose the model was fitted to, or
     ``"all"`` for a model over every start.
     """
 
     skill: str
-    config: int
+    placement: int
     method: str
     train_users: tuple[int, ...]
     test_user: int
@@ -72,7 +72,7 @@ class EpisodeSpec:
     quats: np.ndarray | None
     demonstration: np.ndarray
     mode: str
-    short: bool
+    smoke: bool
     record: bool
     fit_seconds: float
     seed: int
@@ -88,7 +88,7 @@ class EpisodeSpec:
         """The row's identity fields (:data:`experiments.running.episode_row.IDENTITY_COLUMNS`)."""
         return {
             "skill": self.skill,
-            "config": self.config,
+            "placement": self.placement,
             "group": self.group,
             "start_group": self.start_group,
             "method": self.method,
@@ -99,19 +99,19 @@ class EpisodeSpec:
             "start_pose": self.start_pose,
             "mode": self.mode,
             "orientation": self.orientation,
-            "smoke": self.short,
+            "smoke": self.smoke,
             "seed": self.seed,
             "code_version": self.code_version,
         }
 
     @property
     def entity_path(self) -> str:
-        """``<skill>[/<group>]/config_<c>/<method>/user_<u>/demo_<d>``; the characters of a
+        """``<skill>[/<group>]/placement_<p>/<method>/user_<u>/demo_<d>``; the characters of a
         method spec that an entity path cannot hold (``:``, ``=``, ``,`` ...) become ``_``."""
         method = _ENTITY_UNSAFE.sub("_", self.method)
         group = f"{self.group}/" if self.group else ""
         return (
-            f"{self.skill}/{group}config_{self.config}/{method}/user_{self.test_user}/"
+            f"{self.skill}/{group}placement_{self.placement}/{method}/user_{self.test_user}/"
             f"demo_{self.demo}"
         )
 
@@ -170,7 +170,7 @@ def load_outcome(row: dict, path: Path) -> EpisodeOutcome:
 
 def _episode_config(spec: EpisodeSpec) -> envs.EpisodeConfig:
     config = envs.EpisodeConfig()
-    if spec.short:
+    if spec.smoke:
         # CI smoke runs: a shorter hold; the motion itself is never shortened.
         config = dataclasses.replace(config, hold=0.2, settle=0.1)
     return config
@@ -239,14 +239,14 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
 
 def crash_row(spec: EpisodeSpec, reason: str) -> dict:
     """The row of an episode whose worker crashed (``reason``: an exception or a signal)."""
-    return EpisodeRow(**spec.identity(), crashed=True, reason=f"crashed: {reason}",
+    return EpisodeRow(**spec.identity(), crashed=True, reason=crash_reason(reason),
                       fit_seconds=spec.fit_seconds).cells()  # fmt: skip
 
 
 def run_episodes(
+    run: Run,
     specs: Sequence[EpisodeSpec],
     keys: Sequence[tuple[str, ...]],
-    table: ResultsTable,
     out: Path,
     executor: Executor,
     desc: str,
@@ -254,23 +254,22 @@ def run_episodes(
     row_of: Callable[[EpisodeOutcome], dict] = lambda outcome: outcome.row,
     crash_of: Callable[[EpisodeSpec, str], dict] = lambda spec, reason: crash_row(spec, reason),
 ) -> None:
-    """Run ``specs`` (their results keys ``keys``) with ``executor`` into ``table``: each
-    finished episode's ``row_of`` row is appended at once and its plot data kept under ``out``,
+    """Run ``specs`` (their results keys ``keys``) with ``executor`` through ``run``: each
+    finished episode's ``row_of`` row is added at once and its plot data kept under ``out``,
     then ``on_outcome`` sees it; a crashed one's row is ``crash_of``. Raises
-    :class:`experiments.running.executor.Interrupted` on Ctrl-C or SIGTERM, every finished row
+    :class:`experiments.running.run.RunInterrupted` on Ctrl-C or SIGTERM, every finished row
     kept."""
 
     def finished(index: int, outcome: EpisodeOutcome) -> None:
-        table.add(row_of(outcome))
+        run.table.add(row_of(outcome))
         save_plot_data(outcome, plot_data_path(out, keys[index]))
         on_outcome(outcome)
 
     def crashed(index: int, reason: str) -> None:
         log.warning("%s: %s", specs[index].entity_path, reason)
-        table.add(crash_of(specs[index], reason))
+        run.table.add(crash_of(specs[index], reason))
 
-    with table:
-        executor(run_spec, list(specs), finished, crashed, desc)
+    run.execute(run_spec, specs, executor, desc, finished, crashed)
 
 
 def _subsample(times: np.ndarray) -> np.ndarray:

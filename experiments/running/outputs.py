@@ -19,11 +19,13 @@ import re
 import tempfile
 from pathlib import Path
 
+from experiments.errors import UsageError
+
 #: The root of the run folders, relative to the current directory.
 RUNS_DIR = Path("runs")
 
 
-class OutputError(Exception):
+class OutputError(UsageError):
     """An output path that cannot be used; the message names the flag and the path."""
 
 

@@ -1,0 +1,247 @@
+"""The RAIL protocol as a value: what a run learns from, what it reproduces, how it is run.
+
+:class:`RailProtocol` is everything that decides a RAIL run's results (the skill, methods,
+training groupings, users, test users, object placements, seed, simulation mode, tool
+orientation, smoke); :func:`plan` turns it and the demonstrations into the fitted models
+(:class:`FitRecord`) and the episodes to run (:class:`experiments.running.episodes.EpisodeSpec`).
+The command line (:mod:`experiments.rail`) only parses into it.
+
+Training groups (``groupings``): each user demonstrates every skill but WRITING from three
+start poses (``start_pose = demo // 2``) at two object placements (``placement = demo % 2``).
+
+* ``start`` (the paper's protocol): one model per placement and start pose, fitted to the
+  users' demonstrations from that start at that placement.
+* ``placement``: one model per placement over all three start poses (a harder generalisation:
+  one path shape has to serve starts 20 cm or more apart).
+
+WRITING has one placement, and each of its demonstrations starts at its own point, 3-4 cm from
+the others on the board: a model per start would learn from one demonstration per user, so
+both groupings fit one model over all its demonstrations (start group :data:`ALL_STARTS`).
+
+Each method is fitted per group; then for every demonstration of the test users in that group
+it reproduces the skill with the initial node at the demonstration's start and the final node
+at its end (as the paper does). A test user whose demonstrations were not learned from is
+reproduced by the model of its own placement and start pose; its goal comes from the scene
+(:func:`scene_goal`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from envs.skill import get_skill
+from experiments.cli import MethodSpec
+from experiments.data.rail import Demonstration
+from experiments.errors import UsageError
+from experiments.running.code_version import code_version
+from experiments.running.episodes import EpisodeSpec
+from mcelmap import Constraint
+from mcelmap.baselines import PathMethod, make_method
+
+#: The map size every method is fitted with (a method's own ``n_nodes`` parameter wins).
+N_NODES = 100
+#: Test demonstrations per training group in a smoke run.
+SMOKE_EPISODES = 2
+#: The training groupings, in report order.
+GROUPINGS = ("start", "placement")
+#: The simulation modes and tool orientations.
+MODES = ("dynamic", "kinematic")
+ORIENTATIONS = ("down", "demo")
+#: The ``start_group`` of a model fitted over every start pose.
+ALL_STARTS = "all"
+
+
+class ProtocolError(UsageError, ValueError):
+    """A protocol that cannot be planned on the data it was given (a placement or user the
+    data does not have); the message names the option."""
+
+
+@dataclass(frozen=True)
+class RailProtocol:
+    """What a RAIL run learns from and reproduces (see the module doc).
+
+    ``users`` learn (None: every user in the data), ``test_users`` are reproduced (None: the
+    ``users``), ``placements`` are run (None: every one; a smoke run the first).
+    """
+
+    skill: str
+    methods: tuple[MethodSpec, ...]
+    groupings: tuple[str, ...] = ("start",)
+    users: tuple[int, ...] | None = None
+    test_users: tuple[int, ...] | None = None
+    placements: tuple[int, ...] | None = None
+    seed: int = 0
+    mode: str = "dynamic"
+    orientation: str = "down"
+    smoke: bool = False
+
+    def __post_init__(self) -> None:
+        checks = (("groupings", self.groupings, GROUPINGS), ("mode", (self.mode,), MODES),
+                  ("orientation", (self.orientation,), ORIENTATIONS))  # fmt: skip
+        for name, value, allowed in checks:
+            bad = [v for v in value if v not in allowed]
+            if bad or not value:
+                raise ValueError(f"{name}: {bad or value!r} not of {', '.join(allowed)}")
+
+    @property
+    def loaded_users(self) -> list[int] | None:
+        """The users whose data the plan needs (None: every user present)."""
+        if self.users is None:
+            return None
+        return sorted({*self.users, *(self.test_users or ())})
+
+    def describe(self) -> str:
+        """The options that decide the results, as text (names a run folder)."""
+        parts = [self.skill, "group=" + "+".join(self.groupings),
+                 "method=" + "+".join(m.spec for m in self.methods)]  # fmt: skip
+        for name in ("users", "test_users", "placements"):
+            value = getattr(self, name)
+            if value is not None:
+                parts.append(f"{name}={'+'.join(map(str, value))}")
+        defaults = RailProtocol(self.skill, self.methods)
+        parts += [f"{k}={getattr(self, k)}" for k in ("seed", "mode", "orientation")
+                  if getattr(self, k) != getattr(defaults, k)]  # fmt: skip
+        return " ".join(parts + ["smoke"] * self.smoke)
+
+
+@dataclass(frozen=True)
+class FitRecord:
+    """One fitted model: its training group, method, the demonstrations it learned from and
+    the fit's wall time (s)."""
+
+    grouping: str
+    placement: int
+    start_group: str
+    method: MethodSpec
+    model: PathMethod
+    train: tuple[Demonstration, ...]
+    seconds: float
+
+    @property
+    def key(self) -> tuple[str, int, str, str]:
+        """(grouping, placement, start group, method spec): how a run's fits are keyed."""
+        return self.grouping, self.placement, self.start_group, self.method.spec
+
+
+def training_groups(
+    skill: str, demos: Sequence[Demonstration], grouping: str
+) -> dict[tuple[int, str], list[Demonstration]]:
+    """The demonstrations each model learns from (and is tested on), keyed by (placement,
+    start group), keys ascending, order kept. ``grouping="start"``: start group
+    ``str(start_pose)``, except for skills with ``pooled_starts``; ``"placement"`` (and the
+    pooled skills): :data:`ALL_STARTS`."""
+    if grouping not in GROUPINGS:
+        raise ValueError(f"grouping must be one of {GROUPINGS}, got {grouping!r}")
+    per_start = grouping == "start" and not get_skill(skill).pooled_starts
+    groups: dict[tuple[int, str], list[Demonstration]] = {}
+    for demo in demos:
+        start = str(demo.start_pose) if per_start else ALL_STARTS
+        groups.setdefault((demo.placement, start), []).append(demo)
+    return dict(sorted(groups.items()))
+
+
+def scene_goal(train: Sequence[Demonstration], demo: Demonstration) -> np.ndarray:
+    """The goal (3,) m for an unseen user: the learned demonstrations' mean end point relative
+    to their object, placed at ``demo``'s object (positions only; objects stand upright)."""
+    offsets = np.array([d.pos[-1] - d.obj_position for d in train])
+    return demo.obj_position + offsets.mean(axis=0)
+
+
+def _placements(protocol: RailProtocol, demos: Sequence[Demonstration]) -> list[int]:
+    present = sorted({d.placement for d in demos})
+    if protocol.placements is None:
+        return present[:1] if protocol.smoke else present
+    missing = sorted(set(protocol.placements) - set(present))
+    if missing:
+        raise ProtocolError(f"--placement {missing}: {protocol.skill} has placements {present}")
+    return sorted(protocol.placements)
+
+
+def _groups(protocol: RailProtocol, demos: Sequence[Demonstration], grouping: str) -> dict:
+    placements = _placements(protocol, demos)
+    groups = {key: group for key, group in training_groups(protocol.skill, demos, grouping).items()
+              if key[0] in placements}  # fmt: skip
+    return dict(list(groups.items())[:1]) if protocol.smoke else groups
+
+
+def fit(method: MethodSpec, train: Sequence[Demonstration], seed: int) -> tuple[PathMethod, float]:
+    """``method`` fitted to the positions of ``train``; the model and the fit's wall time, s."""
+    start = time.perf_counter()
+    model = make_method(method.name, n_nodes=N_NODES, seed=seed, params=method.kwargs)
+    model.fit([d.pos for d in train])
+    return model, time.perf_counter() - start
+
+
+def plan(
+    protocol: RailProtocol, demos: Sequence[Demonstration]
+) -> tuple[list[EpisodeSpec], dict[tuple, FitRecord]]:
+    """Fit each method per training group and reproduce from each test demonstration's start.
+
+    Returns the episodes, in plan order (grouping, placement, start group, method,
+    demonstration), and the fits keyed by :attr:`FitRecord.key`. Raises
+    :class:`ProtocolError` for a placement or training group the data does not have.
+    """
+    train_users = set(protocol.users) if protocol.users else {d.user for d in demos}
+    test_users = set(protocol.test_users) if protocol.test_users else train_users
+    specs, fits = [], {}
+    for grouping in protocol.groupings:
+        for (placement, start_group), group in _groups(protocol, demos, grouping).items():
+            train = tuple(d for d in group if d.user in train_users)
+            tests = [d for d in group if d.user in test_users]
+            if not train:
+                where = "" if start_group == ALL_STARTS else f", start pose {start_group}"
+                raise ProtocolError(f"no demonstrations of users {sorted(train_users)} at "
+                                    f"placement {placement}{where}")  # fmt: skip
+            if protocol.smoke:
+                tests = tests[:SMOKE_EPISODES]
+            for method in protocol.methods:
+                model, seconds = fit(method, train, protocol.seed)
+                record = FitRecord(grouping, placement, start_group, method, model, train, seconds)
+                fits[record.key] = record
+                specs += [_episode(protocol, record, demo, train_users) for demo in tests]
+    return specs, fits
+
+
+def _episode(
+    protocol: RailProtocol, fit: FitRecord, demo: Demonstration, train_users: set[int]
+) -> EpisodeSpec:
+    """The episode reproducing ``demo``'s start with ``fit``'s model (to its own end if its user
+    is one of ``train_users``, else to the scene's goal)."""
+    goal = demo.pos[-1] if demo.user in train_users else scene_goal(fit.train, demo)
+    path = fit.model.reproduce([Constraint(0, demo.pos[0]), Constraint(-1, goal)])
+    return EpisodeSpec(
+        skill=protocol.skill,
+        placement=fit.placement,
+        method=fit.method.spec,
+        train_users=tuple(sorted(train_users)),
+        test_user=demo.user,
+        demo=demo.demo,
+        start_pose=demo.start_pose,
+        path=path,
+        obj=demo.obj,
+        demo_times=tuple(d.time for d in fit.train),
+        quats=demo.raw_quat if protocol.orientation == "demo" else None,
+        demonstration=demo.pos,
+        mode=protocol.mode,
+        smoke=protocol.smoke,
+        record=False,
+        fit_seconds=fit.seconds,
+        seed=protocol.seed,
+        group=fit.grouping,
+        start_group=fit.start_group,
+        params=fit.method.params_json,
+        orientation=protocol.orientation,
+        code_version=code_version(),
+    )
+
+
+def result_order(row: dict) -> tuple:
+    """The order of a RAIL results.csv: grouping, method, placement, start group, user,
+    demonstration, code version."""
+    return (GROUPINGS.index(row["group"]) if row["group"] in GROUPINGS else len(GROUPINGS),
+            row["method"], row["placement"], row["start_group"], int(row["test_user"] or 0),
+            int(row["demo"] or 0), row["code_version"])  # fmt: skip
