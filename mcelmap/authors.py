@@ -16,7 +16,10 @@ How their code departs from the paper's text (each reproduced here):
    gradient and only projects onto sum(alpha) = 1: alpha = (1/3, 1/3, 1/3) from the first
    iteration on. The weights are w = alpha / beta (``MC_elmap.calc_weights``), not normalised;
    we normalise them to sum 1, which does not change the map because lambda and mu are
-   re-tuned in proportion to w (point 5). ``weighting`` other than ``"auto"`` is their
+   re-tuned in proportion to w (point 5). Their ``weighting='auto'`` is therefore the beta
+   scaling alone, alpha held at 1/3: here ``weighting="beta-only"``, the name that means the
+   same in :class:`~mcelmap.MCElmap` (``"auto"`` there is the paper's alpha search, which
+   their code never runs; see :mod:`mcelmap.weighting`). Fixed weights are their
    ``'half-auto'`` mode: w as given, betas left at 1.0, lambda and mu still tuned.
 2. **Differential targets per sample** (``gen_tangent``, ``gen_laplacian``,
    ``MC_elmap.transform_tangent``, ``MC_elmap.transform_laplacian``): each demonstration is
@@ -71,8 +74,10 @@ node's deviation from its cluster mean by the count squared, as the paper prints
 from __future__ import annotations
 
 import bisect
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -83,17 +88,19 @@ from mcelmap.demonstrations import (
     stack_demonstrations,
     validate_demonstrations,
 )
-from mcelmap.errors import ConfigurationError, NotFittedError
+from mcelmap.errors import NotFittedError
+from mcelmap.parameters import Interval, Options, WeightTriple, validate_parameters
 from mcelmap.problem import ClusteredProblem, NodeOperators, make_solver, node_operators
-from mcelmap.tuning import fixed_weights, scaling_factors
+from mcelmap.tuning import scaling_factors
+from mcelmap.weighting import Weighting, resolve_weighting
 
-#: The commit of github.com/brenhertel/MC-Elmap that this module follows.
-AUTHORS_COMMIT = "289dbd1"
-#: Named weightings: "auto" is their ``weighting='auto'`` (alpha = 1/3, w = alpha / beta);
-#: "uniform" and "cartesian" are the fixed weights of their LASA script ('half-auto').
-WEIGHTINGS = ("auto", "uniform", "cartesian")
-#: alpha as their SLSQP call leaves it (point 1 of the module docstring).
-AUTHORS_ALPHAS = (1 / 3, 1 / 3, 1 / 3)
+#: Named weightings: "beta-only" is their ``weighting='auto'`` (alpha held at 1/3,
+#: w = alpha / beta, as :class:`mcelmap.weighting.BetaOnly`); "uniform" and "cartesian" are
+#: the fixed weights of their LASA script ('half-auto').
+WEIGHTINGS = ("beta-only", "uniform", "cartesian")
+#: Old names still accepted, with a FutureWarning: "auto" was this class's name for
+#: "beta-only", which clashed with MCElmap's "auto" (the paper's alpha search).
+DEPRECATED_WEIGHTINGS = {"auto": "beta-only"}
 
 
 # ---------------------------------------------------------------------------------- pieces
@@ -204,11 +211,11 @@ class AuthorsIterationRecord:
 @dataclass(frozen=True)
 class _AuthorsInputs:
     """What their EM reads: the stacked demonstrations, the Douglas-Peucker initial nodes
-    (M, d) and the fixed weights (3,), or None for "auto"."""
+    (M, d) and the weighting (beta-only, or fixed weights)."""
 
     data: DemonstrationSet
     initial: np.ndarray
-    fixed: np.ndarray | None
+    weighting: Weighting
 
 
 @dataclass(frozen=True)
@@ -231,9 +238,11 @@ class AuthorsMCElmap:
         The multipliers of their smoothing rule (``stretch_mult``, ``bend_mult`` = 10): lambda
         = stretch_gain * (approximation norm) / ||E y||, mu with ||R y||, every iteration.
     weighting:
-        ``"auto"`` (their ``'auto'``: alpha = 1/3, w = alpha / beta re-scaled every iteration),
-        ``"uniform"`` (1/3 each), ``"cartesian"`` (1, 0, 0), or explicit (w_X, w_T, w_L) >= 0
-        with a positive sum (their ``'half-auto'``: w fixed, lambda and mu tuned).
+        ``"beta-only"`` (their ``'auto'``: alpha = 1/3, w = alpha / beta re-scaled every
+        iteration), ``"uniform"`` (1/3 each), ``"cartesian"`` (1, 0, 0), or explicit
+        (w_X, w_T, w_L) >= 0 with a positive sum (their ``'half-auto'``: w fixed, lambda and
+        mu tuned). ``"auto"``, this class's former name for ``"beta-only"``, is still taken,
+        with a FutureWarning (``"auto"`` of :class:`~mcelmap.MCElmap` is another thing).
 
     Attributes
     ----------
@@ -244,12 +253,20 @@ class AuthorsMCElmap:
         iteration with one). The M-step that produced ``nodes_`` used ``history_[-1]``'s.
         Their EM does not settle, so the two differ (on RAIL PRESSING w_T swings between
         0.07 and 0.2 from one iteration to the next). Betas are ones for fixed weightings.
-    alphas_ : (3,) (1/3, 1/3, 1/3) for "auto", else the given weights (normalised).
+    alphas_ : (3,) (1/3, 1/3, 1/3) for "beta-only", else the given weights (normalised).
     first_betas_ : (3,) the betas of the first M-step, at the Douglas-Peucker nodes.
     n_iter_ : M-steps run (= n_iter); converged_ : always False (no test is made).
     history_ : list of :class:`AuthorsIterationRecord`, one per M-step, in order.
     n_features_in_ : d.
     """
+
+    _parameter_constraints = {
+        "n_nodes": [Interval(Integral, 3, None, closed="left")],
+        "n_iter": [Interval(Integral, 1, None, closed="left")],
+        "stretch_gain": [Interval(Real, 0, None, closed="neither")],
+        "bend_gain": [Interval(Real, 0, None, closed="neither")],
+        "weighting": [Options(WEIGHTINGS, deprecated=DEPRECATED_WEIGHTINGS), WeightTriple()],
+    }
 
     def __init__(
         self,
@@ -257,7 +274,7 @@ class AuthorsMCElmap:
         n_iter: int = 10,
         stretch_gain: float = 10.0,
         bend_gain: float = 10.0,
-        weighting: str | Sequence[float] = "auto",
+        weighting: str | Sequence[float] = "beta-only",
     ) -> None:
         self.n_nodes = n_nodes
         self.n_iter = n_iter
@@ -265,24 +282,20 @@ class AuthorsMCElmap:
         self.bend_gain = bend_gain
         self.weighting = weighting
 
-    # ------------------------------------------------------------------ validation
-    def _check_params(self) -> np.ndarray | None:
-        """Validate every parameter; return the fixed weights (3,) or None for "auto"."""
-        for name, minimum in (("n_nodes", 3), ("n_iter", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise ConfigurationError(f"{name} must be an integer >= {minimum}, got {value!r}")
-            if value < minimum:
-                raise ConfigurationError(f"{name} must be an integer >= {minimum}, got {value!r}")
-        for name in ("stretch_gain", "bend_gain"):
-            value = getattr(self, name)
-            try:
-                ok = bool(np.isfinite(value) and value > 0)
-            except TypeError:
-                ok = False
-            if isinstance(value, bool) or not ok:
-                raise ConfigurationError(f"{name} must be a finite number > 0, got {value!r}")
-        return fixed_weights(self.weighting, WEIGHTINGS)
+    def _resolved_weighting(self) -> Weighting:
+        """Validate every parameter; the weighting's strategy (a deprecated name warns)."""
+        validate_parameters(self)
+        weighting = self.weighting
+        if isinstance(weighting, str) and weighting in DEPRECATED_WEIGHTINGS:
+            new = DEPRECATED_WEIGHTINGS[weighting]
+            warnings.warn(
+                f"AuthorsMCElmap(weighting={weighting!r}) is now weighting={new!r}, the name "
+                f"it has in MCElmap too ('auto' there is the paper's alpha search)",
+                FutureWarning,
+                stacklevel=3,
+            )
+            weighting = new
+        return resolve_weighting(weighting)
 
     # ------------------------------------------------------------------ public API
     def fit(
@@ -294,14 +307,14 @@ class AuthorsMCElmap:
         every M-step): ``n_iter`` EM iterations from the Douglas-Peucker nodes of the first
         demonstration. (Their code needs all T_i equal; this one does not.) A fit that raises
         changes nothing: the model keeps its previous fit, or stays unfitted."""
-        fixed = self._check_params()
+        weighting = self._resolved_weighting()
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]
         cons = compile_constraints(constraints, self.n_nodes, n_dims)
         inputs = _AuthorsInputs(
             data=stack_demonstrations(demos, self.n_nodes, "as-printed"),
             initial=douglas_peucker_points(demos[0], self.n_nodes),
-            fixed=fixed,
+            weighting=weighting,
         )
         result = self._expectation_maximization(inputs, cons, final_setup=True)
         last = result.final
@@ -314,7 +327,8 @@ class AuthorsMCElmap:
         self.n_iter_ = len(result.history)
         self.converged_ = False
         self.weights_ = last.weights
-        self.alphas_ = np.array(AUTHORS_ALPHAS) if fixed is None else fixed / fixed.sum()
+        fixed = weighting.fixed_weights
+        self.alphas_ = weighting.alphas if fixed is None else fixed / fixed.sum()
         self.betas_ = last.betas
         self.first_betas_ = result.history[0].betas
         self.stretch_ = last.stretch
@@ -368,12 +382,13 @@ class AuthorsMCElmap:
         """``setup_problem`` at ``nodes`` (M, d): clustering, betas, weights, lambda, mu."""
         stats = cluster_statistics(inputs.data, assignment.assign(nodes), self.n_nodes)
         coords = ops.apply(nodes)  # (3, M, d)
-        if inputs.fixed is None:
+        weighting = inputs.weighting
+        if weighting.scales_by_beta:
             # (Floored at 1e-12 where theirs would divide by a zero beta.)
             betas = scaling_factors(authors_residuals(coords, stats))
-            raw = np.array(AUTHORS_ALPHAS) / betas
+            raw = weighting.alphas / betas
         else:
-            betas, raw = np.ones(3), inputs.fixed.copy()
+            betas, raw = np.ones(3), weighting.fixed_weights
         weights = raw / raw.sum()
         stretch, bend = authors_smoothing(weights, coords, stats, self.stretch_gain, self.bend_gain)
         record = AuthorsIterationRecord(iteration, weights, raw, betas, stretch, bend)

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import warnings
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from numbers import Real
+from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
@@ -33,8 +33,15 @@ from mcelmap.errors import (
     NotFittedError,
     SingularSystemError,
 )
+from mcelmap.parameters import (
+    Array,
+    Interval,
+    Options,
+    PositiveReals,
+    WeightTriple,
+    validate_parameters,
+)
 from mcelmap.problem import (
-    ALL,
     ClusteredProblem,
     ConicSolver,
     EqualitySolver,
@@ -42,35 +49,18 @@ from mcelmap.problem import (
     make_solver,
     node_operators,
 )
-from mcelmap.tuning import (
-    fixed_weights,
-    minimize_on_simplex,
-    scaling_factors,
-    smoothing_coefficients,
-    weights_from_alphas,
-)
+from mcelmap.tuning import scaling_factors, smoothing_coefficients, weights_from_alphas
 from mcelmap.validation import DEFAULT_GAINS, HeldOutProblems, validated_search
+from mcelmap.weighting import NAMED, Weighting, resolve_weighting
 
-#: Named weightings: "validated" chooses alpha and the smoothing gain by leaving one
-#: demonstration out (:mod:`mcelmap.validation`); "auto" is the paper's eq. (alphas);
-#: "beta-only" keeps alpha = 1/3 and scales by beta; "authors" is what the authors' published
-#: code computes (:mod:`mcelmap.authors`); the others are fixed w.
-WEIGHTINGS = ("validated", "auto", "beta-only", "authors", "uniform", "cartesian")
-#: Default (alpha_divisions, alpha_tol) of eq. (alphas)'s search and of the validated one.
-_PAPER_ALPHA_SEARCH = (10, 1e-3)
-_VALIDATED_ALPHA_SEARCH = (5, 1e-2)
+#: Named weightings, each resolved to its strategy of :mod:`mcelmap.weighting`: "validated"
+#: chooses alpha and the smoothing gain by leaving one demonstration out
+#: (:mod:`mcelmap.validation`); "auto" is the paper's eq. (alphas); "beta-only" keeps
+#: alpha = 1/3 and scales by beta; "authors" is what the authors' published code computes
+#: (:mod:`mcelmap.authors`); the others are fixed w.
+WEIGHTINGS: tuple[str, ...] = tuple(NAMED)
 INITS = ("mean", "first")
 SMOOTHING_UPDATES = ("initial", "every-iteration")
-
-
-def _real(value: object) -> float:
-    """``value`` as a float; NaN if it is not a real number, so that checks of it fail."""
-    if not isinstance(value, Real):
-        return np.nan
-    try:
-        return float(value)
-    except OverflowError:  # an int beyond float64
-        return np.inf
 
 
 @dataclass(frozen=True)
@@ -176,6 +166,22 @@ class MCElmap:
     n_features_in_ : d.
     """
 
+    _parameter_constraints = {
+        "n_nodes": [Interval(Integral, 3, None, closed="left")],
+        "weighting": [Options(WEIGHTINGS), WeightTriple()],
+        "stretch": [Options(("auto",)), Interval(Real, 0, None, closed="left")],
+        "bend": [Options(("auto",)), Interval(Real, 0, None, closed="left")],
+        "stretch_gain": [Interval(Real, 0, None, closed="neither")],
+        "bend_gain": [Interval(Real, 0, None, closed="neither")],
+        "gains": [PositiveReals()],
+        "smoothing_update": [Options(SMOOTHING_UPDATES)],
+        "init": [Options(INITS), Array()],
+        "coordinate_scale": [Options(COORDINATE_SCALES)],
+        "max_iter": [Interval(Integral, 1, None, closed="left")],
+        "alpha_divisions": [None, Interval(Integral, 1, None, closed="left")],
+        "alpha_tol": [None, Interval(Real, 0, 1, closed="neither")],
+    }
+
     def __init__(
         self,
         n_nodes: int = 100,
@@ -206,56 +212,7 @@ class MCElmap:
         self.alpha_divisions = alpha_divisions
         self.alpha_tol = alpha_tol
 
-    # ------------------------------------------------------------------ validation
-    def _check_params(self) -> None:
-        if not isinstance(self.n_nodes, int | np.integer) or self.n_nodes < 3:
-            raise ConfigurationError(f"n_nodes must be an integer >= 3, got {self.n_nodes!r}")
-        fixed_weights(self.weighting, WEIGHTINGS)
-        for name in ("stretch", "bend"):
-            value = getattr(self, name)
-            if isinstance(value, str):
-                if value != "auto":
-                    raise ConfigurationError(f"{name} must be 'auto' or a number, got {value!r}")
-            elif not (np.isfinite(_real(value)) and value >= 0):
-                raise ConfigurationError(f"{name} must be 'auto' or a number >= 0, got {value!r}")
-        for name in ("stretch_gain", "bend_gain"):
-            value = getattr(self, name)
-            if not (np.isfinite(_real(value)) and value > 0):
-                raise ConfigurationError(f"{name} must be a number > 0, got {value!r}")
-        try:
-            gains = np.asarray(self.gains, dtype=np.float64)
-        except (TypeError, ValueError):
-            gains = np.empty(0)
-        if gains.ndim != 1 or gains.size == 0 or not (np.isfinite(gains) & (gains > 0)).all():
-            raise ConfigurationError(
-                f"gains must be a sequence of one or more numbers > 0, got {self.gains!r}"
-            )
-        if not (
-            isinstance(self.smoothing_update, str) and self.smoothing_update in SMOOTHING_UPDATES
-        ):
-            raise ConfigurationError(
-                f"smoothing_update must be one of {SMOOTHING_UPDATES}, "
-                f"got {self.smoothing_update!r}"
-            )
-        if not (
-            isinstance(self.coordinate_scale, str) and self.coordinate_scale in COORDINATE_SCALES
-        ):
-            raise ConfigurationError(
-                f"coordinate_scale must be one of {COORDINATE_SCALES}, "
-                f"got {self.coordinate_scale!r}"
-            )
-        if isinstance(self.init, str) and self.init not in INITS:
-            raise ConfigurationError(f"init must be one of {INITS} or an array, got {self.init!r}")
-        if not isinstance(self.max_iter, int | np.integer) or self.max_iter < 1:
-            raise ConfigurationError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
-        divisions, tol = self.alpha_divisions, self.alpha_tol
-        if divisions is not None and (not isinstance(divisions, int | np.integer) or divisions < 1):
-            raise ConfigurationError(
-                f"alpha_divisions must be None or an integer >= 1, got {divisions!r}"
-            )
-        if tol is not None and not (isinstance(tol, float | int) and 0 < tol < 1):
-            raise ConfigurationError(f"alpha_tol must be None or in (0, 1), got {tol!r}")
-
+    # ------------------------------------------------------------------ the initial nodes
     def _initial_nodes(self, demos: list[np.ndarray]) -> np.ndarray:
         m, d = self.n_nodes, demos[0].shape[1]
         if isinstance(self.init, str):
@@ -285,9 +242,11 @@ class MCElmap:
         no longer changes or ``max_iter`` M-steps have run. A fit that raises changes nothing:
         the model keeps its previous fit, or stays unfitted.
         """
-        self._check_params()
-        if self._weighting_is("authors"):
-            return self._fit_authors(demos, constraints)
+        validate_parameters(self)
+        weighting = resolve_weighting(self.weighting)
+        authors = weighting.authors_estimator(self.n_nodes, self.max_iter)
+        if authors is not None:
+            return self._take_authors_fit(authors.fit(demos, constraints))
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]
         cons = compile_constraints(constraints, self.n_nodes, n_dims)
@@ -298,10 +257,10 @@ class MCElmap:
             ends=np.stack([demo[[0, -1]] for demo in demos]),
             reference=initial,
         )
-        if self._weighting_is("validated"):
-            result = self._fit_validated(inputs, cons)
+        if weighting.fits_on_settled_clustering:
+            result = self._fit_validated(inputs, cons, weighting)
         else:
-            result = self._expectation_maximization(inputs, initial, cons)
+            result = self._expectation_maximization(inputs, initial, cons, weighting)
         if result.unsettled:
             warnings.warn(
                 f"the EM stopped at max_iter={self.max_iter} with {result.unsettled} of "
@@ -312,8 +271,12 @@ class MCElmap:
                 ConvergenceWarning,
                 stacklevel=2,
             )
-        # Only now, the fit having succeeded, is the fitted state replaced: a fit that raises
-        # leaves the previous one whole.
+        self._take_fit(result, n_dims)
+        return self
+
+    def _take_fit(self, result: _EMResult, n_dims: int) -> None:
+        """Set the fitted state from a finished fit: only now, the fit having succeeded, is
+        the previous one replaced, so a fit that raises leaves it whole."""
         self.n_features_in_ = n_dims
         self.nodes_ = result.nodes
         self.history_ = result.history
@@ -331,7 +294,6 @@ class MCElmap:
         # The model a reproduction solves: the fitted map's clustering and hyperparameters.
         self._problem = result.problem
         self._authors = None
-        return self
 
     def reproduce(self, constraints: Iterable[AnyConstraint] | None = None) -> np.ndarray:
         """A new (M, d) map under new constraints (start pose, goal, via-points, tolerances).
@@ -349,15 +311,12 @@ class MCElmap:
         cons = compile_constraints(constraints, self.n_nodes, self.n_features_in_)
         return self._problem.solve(make_solver(cons), self.weights_, self.stretch_, self.bend_)
 
-    def _fit_authors(
-        self, demos: Sequence[np.ndarray] | np.ndarray, constraints: Iterable[AnyConstraint] | None
-    ) -> MCElmap:
-        """``weighting="authors"``: fit an :class:`AuthorsMCElmap` and take on its state.
+    def _take_authors_fit(self, authors: AuthorsMCElmap) -> MCElmap:
+        """``weighting="authors"``: take on the state of the fitted :class:`AuthorsMCElmap`.
 
         Its reproductions rerun its whole EM with the new constraints, as the authors'
         scripts do; ``energies_`` is None (its energies use other operators and norms).
         """
-        authors = AuthorsMCElmap(n_nodes=self.n_nodes, n_iter=self.max_iter).fit(demos, constraints)
         self._authors = authors
         self._problem = None
         for name in (
@@ -371,7 +330,9 @@ class MCElmap:
         return self
 
     # ------------------------------------------------------------------ the algorithm
-    def _fit_validated(self, inputs: _FitInputs, cons: ConstraintSet) -> _EMResult:
+    def _fit_validated(
+        self, inputs: _FitInputs, cons: ConstraintSet, weighting: Weighting
+    ) -> _EMResult:
         """The validated tuning: a settled clustering, the held-out search on it, one solve.
 
         1. A Cartesian elastic map (gains ``stretch_gain``, ``bend_gain``) runs Algorithm 1
@@ -392,11 +353,13 @@ class MCElmap:
             bend_gain=self.bend_gain, coordinate_scale=self.coordinate_scale,
             max_iter=self.max_iter,
         )  # fmt: skip
-        settled = pilot._expectation_maximization(inputs, inputs.reference, cons)
+        settled = pilot._expectation_maximization(
+            inputs, inputs.reference, cons, resolve_weighting("cartesian")
+        )
         stats = settled.problem.stats
         ops = inputs.ops
         betas = scaling_factors(demonstration_residuals(ops, stats, settled.nodes))
-        chosen = self._tune_validated(inputs, betas, stats)
+        chosen = self._tune_validated(inputs, betas, stats, weighting)
         problem = ClusteredProblem(ops, stats)
         nodes = problem.solve(make_solver(cons), chosen.weights, chosen.stretch, chosen.bend)
         record = IterationRecord(
@@ -420,26 +383,27 @@ class MCElmap:
         )
 
     def _expectation_maximization(
-        self, inputs: _FitInputs, nodes: np.ndarray, cons: ConstraintSet
+        self, inputs: _FitInputs, nodes: np.ndarray, cons: ConstraintSet, weighting: Weighting
     ) -> _EMResult:
-        """Algorithm 1 from ``nodes``, tuning the hyperparameters at every iteration."""
+        """Algorithm 1 from ``nodes``, ``weighting`` choosing the weights at every iteration."""
         data, ops, m = inputs.data, inputs.ops, self.n_nodes
         solver = make_solver(cons)
         assignment = NodeAssignment(data.points)
         labels = assignment.assign(nodes)
         history: list[IterationRecord] = []
         hyper = None
-        fixed = self._fixed_weights()
-        used = ALL if fixed is None else tuple(int(k) for k in np.flatnonzero(fixed))
+        used = weighting.coordinates()
         betas = np.full(3, 1 / 3)
         for iteration in range(1, self.max_iter + 1):
             stats = cluster_statistics(data, labels, m)
             problem = ClusteredProblem(ops, stats, used)
             start = nodes
             # Fixed weights need betas only for the record: computed once, after the loop.
-            if fixed is None:
+            if weighting.scales_by_beta:
                 betas = scaling_factors(demonstration_residuals(ops, stats, nodes))
-            hyper = self._tune(inputs, betas, problem, stats, nodes, solver, hyper)
+            hyper = self._tune(
+                _TuningStep(inputs, betas, problem, stats, nodes, solver), hyper, weighting
+            )
             nodes = problem.solve(solver, hyper.weights, hyper.stretch, hyper.bend)
             new_labels = assignment.assign(nodes)
             reassigned = int(np.count_nonzero(new_labels != labels))
@@ -458,7 +422,7 @@ class MCElmap:
             if reassigned == 0:
                 break
             labels = new_labels
-        if fixed is not None:
+        if not weighting.scales_by_beta:
             betas = scaling_factors(demonstration_residuals(ops, stats, start))
         if reassigned:
             # The last M-step's clustering is not the fitted map's: reproduce() needs the latter.
@@ -473,76 +437,48 @@ class MCElmap:
             validation_score=hyper.validation_score,
         )
 
-    def _weighting_is(self, name: str) -> bool:
-        # An explicit weighting may be an array, which == would compare element by element.
-        return isinstance(self.weighting, str) and self.weighting == name
-
-    def _alpha_search(self) -> tuple[int, float]:
-        """The alpha grid's divisions and the final step, defaults per weighting."""
-        validated = self._weighting_is("validated")
-        divisions, tol = _VALIDATED_ALPHA_SEARCH if validated else _PAPER_ALPHA_SEARCH
+    def _alpha_search(self, weighting: Weighting) -> tuple[int, float]:
+        """The alpha grid's divisions and the final step: the parameters, else the
+        weighting's defaults."""
+        divisions, tol = weighting.alpha_search
         return (
             divisions if self.alpha_divisions is None else self.alpha_divisions,
             tol if self.alpha_tol is None else self.alpha_tol,
         )
 
-    def _fixed_weights(self) -> np.ndarray | None:
-        return fixed_weights(self.weighting, WEIGHTINGS)
-
     def _tune(
-        self,
-        inputs: _FitInputs,
-        betas: np.ndarray,
-        problem: ClusteredProblem,
-        stats: ClusterStatistics,
-        nodes: np.ndarray,
-        solver: EqualitySolver | ConicSolver,
-        previous: _Hyperparameters | None,
+        self, step: _TuningStep, previous: _Hyperparameters | None, weighting: Weighting
     ) -> _Hyperparameters:
         """Lines 15-18 of Algorithm 1: weights (beta, alpha) and smoothing (lambda, mu)."""
         if self.smoothing_update == "initial" and previous is not None:
             terms = previous.smoothing_terms
         else:
             terms = _SmoothingTerms(
-                approximation_residuals(inputs.ops, stats, nodes), *smoothing_energies(nodes)
+                approximation_residuals(step.inputs.ops, step.stats, step.nodes),
+                *smoothing_energies(step.nodes),
             )
         gains = (float(self.stretch_gain), float(self.bend_gain))
 
         def smoothing(weights: np.ndarray) -> tuple[float, float]:
             return self._smoothing(weights, terms, gains)
 
-        fixed = self._fixed_weights()
-        alphas, evaluations = None, 0
-        if fixed is not None:
-            weights = fixed
-        elif self._weighting_is("beta-only"):
-            alphas = np.full(3, 1 / 3)
-            weights = weights_from_alphas(alphas, betas)
-        else:
-            # Meta-objective sum_j J_X(D_j) = sum_i a_i |y_i|^2 - 2 c_i . y_i + const, with
-            # the per-demonstration clusterings of this E-step held fixed.
-            a = (stats.demo_counts**2).sum(axis=0)
-            c = np.einsum("jm,jmd->md", stats.demo_counts, stats.demo_sums[0])
-
-            def objective(alphas: np.ndarray) -> float:
-                weights = weights_from_alphas(alphas, betas)
-                stretch, bend = smoothing(weights)
-                try:
-                    y = problem.solve(solver, weights, stretch, bend)
-                except SingularSystemError:
-                    # A singular candidate (alpha_X = 0 with nothing pinned) has no map.
-                    return np.inf
-                return float(a @ (y * y).sum(axis=1) - 2.0 * (c * y).sum())
-
-            start = None if previous is None else previous.alphas
-            search = minimize_on_simplex(objective, *self._alpha_search(), start)
-            alphas, evaluations = search.alphas, search.n_evaluations
-            weights = weights_from_alphas(alphas, betas)
-        stretch, bend = smoothing(weights)
-        return _Hyperparameters(weights, stretch, bend, alphas, evaluations, terms, gains)
+        choice = weighting.choose(
+            step.betas,
+            lambda: _alpha_objective(step, smoothing),
+            None if previous is None else previous.alphas,
+            self._alpha_search(weighting),
+        )
+        stretch, bend = smoothing(choice.weights)
+        return _Hyperparameters(
+            choice.weights, stretch, bend, choice.alphas, choice.evaluations, terms, gains
+        )
 
     def _tune_validated(
-        self, inputs: _FitInputs, betas: np.ndarray, stats: ClusterStatistics
+        self,
+        inputs: _FitInputs,
+        betas: np.ndarray,
+        stats: ClusterStatistics,
+        weighting: Weighting,
     ) -> _Hyperparameters:
         """Alpha and the gain by the held-out criterion, for this clustering; eqs.
         (calc-lambda), (calc-mu) read the initial guess."""
@@ -550,7 +486,7 @@ class MCElmap:
         problems = HeldOutProblems(
             inputs.ops, stats, inputs.ends, float((inputs.data.points**2).sum()), reference
         )
-        divisions, tol = self._alpha_search()
+        divisions, tol = self._alpha_search(weighting)
         search = validated_search(
             problems, betas, np.asarray(self.gains, dtype=np.float64), divisions, tol
         )
@@ -588,6 +524,43 @@ class _FitInputs:
     ops: NodeOperators
     ends: np.ndarray
     reference: np.ndarray
+
+
+@dataclass(frozen=True)
+class _TuningStep:
+    """What the tuning of one EM iteration reads: the fit's inputs, the (3,) betas, the
+    clustered problem of this E-step, its statistics, the map it starts from (M, d) and the
+    constraints' solver."""
+
+    inputs: _FitInputs
+    betas: np.ndarray
+    problem: ClusteredProblem
+    stats: ClusterStatistics
+    nodes: np.ndarray
+    solver: EqualitySolver | ConicSolver
+
+
+def _alpha_objective(
+    step: _TuningStep, smoothing: Callable[[np.ndarray], tuple[float, float]]
+) -> Callable[[np.ndarray], float]:
+    """Eq. (alphas)'s objective of alpha for one E-step: sum_j J_X(D_j) = sum_i a_i |y_i|^2
+    - 2 c_i . y_i + const at the map y(alpha) solved with w = alpha / beta and the smoothing
+    that goes with w, the per-demonstration clusterings of this E-step held fixed."""
+    stats, betas = step.stats, step.betas
+    a = (stats.demo_counts**2).sum(axis=0)
+    c = np.einsum("jm,jmd->md", stats.demo_counts, stats.demo_sums[0])
+
+    def objective(alphas: np.ndarray) -> float:
+        weights = weights_from_alphas(alphas, betas)
+        stretch, bend = smoothing(weights)
+        try:
+            y = step.problem.solve(step.solver, weights, stretch, bend)
+        except SingularSystemError:
+            # A singular candidate (alpha_X = 0 with nothing pinned) has no map.
+            return np.inf
+        return float(a @ (y * y).sum(axis=1) - 2.0 * (c * y).sum())
+
+    return objective
 
 
 class _SmoothingTerms(NamedTuple):

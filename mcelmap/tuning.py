@@ -18,37 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mcelmap.errors import ConfigurationError
-
-# A coordinate whose residual vanishes gets this share instead of 0 (w = alpha / beta).
-#: The weights (w_X, w_T, w_L) of the fixed named weightings.
-FIXED_WEIGHTS = {"uniform": (1 / 3, 1 / 3, 1 / 3), "cartesian": (1.0, 0.0, 0.0)}
-
-
-def fixed_weights(weighting: object, names: tuple[str, ...]) -> np.ndarray | None:
-    """The weights (3,) that ``weighting`` fixes: those of a name of :data:`FIXED_WEIGHTS`,
-    or explicit (w_X, w_T, w_L); None for a tuned weighting among ``names``. Raises
-    :class:`ConfigurationError` for another name, or explicit weights that are not three
-    finite numbers >= 0 with a positive sum."""
-    if isinstance(weighting, str):
-        if weighting not in names:
-            raise ConfigurationError(
-                f"weighting must be one of {names} or (w_X, w_T, w_L), got {weighting!r}"
-            )
-        fixed = FIXED_WEIGHTS.get(weighting)
-        return None if fixed is None else np.array(fixed)
-    try:
-        w = np.asarray(weighting, dtype=np.float64)
-    except (TypeError, ValueError):
-        w = np.empty(0)
-    if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
-        raise ConfigurationError(
-            f"explicit weighting must be three finite weights >= 0 with a positive sum, got "
-            f"{weighting!r}"
-        )
-    return w
-
-
+#: A coordinate whose residual vanishes gets this share of the betas instead of 0, so that
+#: its weight w = alpha / beta is large but finite.
 BETA_FLOOR = 1e-12
 
 

@@ -176,13 +176,14 @@ def test_douglas_peucker_degenerate_cases_match_theirs():
     np.testing.assert_array_equal(douglas_peucker_points(loop, 5), theirs)
 
 
-@pytest.mark.parametrize("weighting", ["auto", (0.5, 0.2, 0.3)])
+@pytest.mark.parametrize("weighting", ["beta-only", (0.5, 0.2, 0.3)])
 def test_em_matches_the_literal_transcription(weighting):
     rng = np.random.default_rng(4)
     demos = [50.0 * d for d in random_demos(rng, 3, 60, 2)]
     n, iters = 12, 4
     start, goal = np.mean([d[0] for d in demos], axis=0), demos[0][-1]
-    nodes, records, final = _their_fit(demos, n, iters, [0, n - 1], [start, goal], weighting)
+    theirs = "auto" if weighting == "beta-only" else weighting  # their name for beta-only
+    nodes, records, final = _their_fit(demos, n, iters, [0, n - 1], [start, goal], theirs)
     model = AuthorsMCElmap(n_nodes=n, n_iter=iters, weighting=weighting)
     model.fit(demos, [Constraint(0, start), Constraint(-1, goal)])
     scale = np.abs(nodes).max()
@@ -245,7 +246,7 @@ def test_fixed_weighting_state():
         ({"stretch_gain": 0.0}, "stretch_gain"),
         ({"bend_gain": float("nan")}, "bend_gain"),
         ({"bend_gain": "10"}, "bend_gain"),
-        ({"weighting": "beta-only"}, "weighting"),
+        ({"weighting": "validated"}, "weighting"),
         ({"weighting": (1.0, -1.0, 1.0)}, "weighting"),
         ({"weighting": (0.0, 0.0, 0.0)}, "weighting"),
         ({"weighting": (1.0, 1.0)}, "weighting"),

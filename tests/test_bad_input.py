@@ -58,7 +58,7 @@ def test_bad_demonstrations(demos, match):
         ({"max_iter": 0}, "max_iter must be an integer >= 1"),
         ({"init": "random"}, "init must be one of"),
         ({"init": np.zeros((4, 2))}, r"init array must be finite with shape \(10, 2\)"),
-        ({"alpha_tol": 2.0}, "alpha_tol must be None or in"),
+        ({"alpha_tol": 2.0}, r"alpha_tol must be None or a number in \(0, 1\)"),
     ],
 )
 def test_bad_parameters(params, match):

@@ -44,7 +44,8 @@ import numpy as np
 
 from mcelmap.constraints import Constraint
 from mcelmap.elastic_map import MCElmap
-from mcelmap.errors import ConfigurationError, MCElmapError
+from mcelmap.errors import ConfigurationError
+from mcelmap.parameters import declared_constraints, parameter_problem
 
 
 @runtime_checkable
@@ -179,6 +180,31 @@ def _check_name(name: str) -> None:
         )
 
 
+def _constructor_arguments(
+    name: str, n_nodes: int, seed: int, params: Mapping[str, object] | None
+) -> tuple[type, dict[str, object]]:
+    """The class :func:`make_method` builds for ``name`` and the keyword arguments it passes:
+    ``n_nodes`` and ``seed`` where the class takes them, the name's preset, then ``params``.
+    Raises :class:`ConfigurationError` for an unknown name, ``params`` that is not a mapping,
+    or a key the class does not take."""
+    allowed = method_parameters(name)
+    cls, preset = _method_class(name)
+    if params is not None and not isinstance(params, Mapping):
+        raise ConfigurationError(
+            f"{name}: params must be a mapping of parameter names to values, got "
+            f"{type(params).__name__}"
+        )
+    params = dict(params or {})
+    unknown = sorted(key for key in params if key not in allowed)
+    if unknown:
+        raise ConfigurationError(
+            f"{name}: unknown parameter {', '.join(map(repr, unknown))}; "
+            f"allowed: {', '.join(allowed)}"
+        )
+    defaults = {k: v for k, v in (("n_nodes", n_nodes), ("seed", seed)) if k in allowed}
+    return cls, {**defaults, **preset, **params}
+
+
 def make_method(
     name: str, n_nodes: int = 100, seed: int = 0, params: Mapping[str, object] | None = None
 ) -> PathMethod:
@@ -195,85 +221,53 @@ def make_method(
     (the message lists the valid names) or a key in ``params`` the class does not take (the
     message lists the ones it does).
     """
-    allowed = method_parameters(name)
-    cls, preset = _method_class(name)
-    if params is not None and not isinstance(params, Mapping):
-        raise ConfigurationError(
-            f"{name}: params must be a mapping of parameter names to values, got "
-            f"{type(params).__name__}"
-        )
-    params = dict(params or {})
-    unknown = sorted(key for key in params if key not in allowed)
-    if unknown:
-        raise ConfigurationError(
-            f"{name}: unknown parameter {', '.join(map(repr, unknown))}; "
-            f"allowed: {', '.join(allowed)}"
-        )
-    defaults = {k: v for k, v in (("n_nodes", n_nodes), ("seed", seed)) if k in allowed}
+    cls, kwargs = _constructor_arguments(name, n_nodes, seed, params)
     if not is_plugin(name):
-        return cls(**{**defaults, **preset, **params})
+        return cls(**kwargs)
     try:
-        return cls(**{**defaults, **params})
+        return cls(**kwargs)
     except Exception as exc:  # noqa: BLE001 - a plug-in's constructor is the user's code
         raise ConfigurationError(f"method {name!r}: its constructor failed: "
                                  f"{type(exc).__name__}: {exc}") from None  # fmt: skip
 
 
-# Demonstrations a method without a parameter check is fitted to by check_method_params.
-_PROBE_TIME = np.linspace(0.0, 1.0, 30)[:, None]
-_PROBE_DEMOS = tuple(
-    np.hstack([np.sin(3 * _PROBE_TIME) + 0.01 * k, np.cos(2 * _PROBE_TIME), _PROBE_TIME**2])
-    for k in range(3)
-)
-
-
-def _value_problem(model: object) -> str | None:
-    """Why ``model``'s parameter values are invalid, or None: its ``_check_params()`` if it has
-    one, else a fit to three small 3-D demonstrations (the check such classes run in ``fit``)."""
-    check = getattr(model, "_check_params", None)
-    try:
-        if callable(check):
-            check()
-        else:
-            model.fit(list(_PROBE_DEMOS))  # type: ignore[attr-defined]
-    except ConfigurationError as exc:
-        return str(exc)
-    except MCElmapError:
-        return None  # the probe data's problem (e.g. a singular fit), not a parameter's
-    except (TypeError, ValueError, OverflowError) as exc:  # a check that could not handle it
-        text = str(exc)
-        return f"not accepted ({type(exc).__name__}: {text[:60]}{'...' if len(text) > 60 else ''})"
-    return None
-
-
 def check_method_params(
     name: str, params: Mapping[str, object] | None = None, n_nodes: int = 100, seed: int = 0
-) -> PathMethod:
-    """:func:`make_method` with the parameter values checked now rather than at ``fit``.
+) -> dict[str, object]:
+    """Check :func:`make_method`'s arguments now rather than at ``fit``, building nothing.
 
-    Builds the method and runs its parameter check (``_check_params()`` where the class has
-    one, as MCElmap, MCCB and DMP do; LTE and ProMP check in ``fit``, so they are fitted to
-    three small demonstrations). Returns the new, unfitted method. Raises
-    :class:`ConfigurationError` naming the method, the key at fault, its value and the allowed
-    keys. Not caught here: what depends on the demonstrations (e.g. the shape of an ``init``
-    array), found at ``fit``.
+    Every keyword argument the method's class would get (``n_nodes`` and ``seed`` where it
+    takes them, the name's preset, ``params``) is checked against the constraints the class
+    declares (``_parameter_constraints``, :mod:`mcelmap.parameters`), the same that its
+    ``fit`` checks; no model is built or fitted. A plug-in class that declares none is
+    checked only in that the arguments bind to its constructor's signature.
+
+    Returns those keyword arguments, a new dict (``make_method(name, n_nodes, seed, params)``
+    constructs the class with them). Raises :class:`ConfigurationError` naming the method, the
+    key at fault, its value, what it may be and the allowed keys. Not caught here: what
+    depends on the demonstrations (e.g. the shape of an ``init`` array), found at ``fit``.
     """
-    params = dict(params or {})
-    model = make_method(name, n_nodes=n_nodes, seed=seed, params=params)
-    if is_plugin(name):  # its values are its own to check, at fit
-        return model
-    problem = _value_problem(make_method(name, n_nodes=n_nodes, seed=seed, params=params))
-    if problem is None:
-        return model
-    allowed = ", ".join(method_parameters(name))
-    for key in sorted(params):
-        single = _value_problem(make_method(name, n_nodes, seed, {key: params[key]}))
-        if single is not None:
+    cls, kwargs = _constructor_arguments(name, n_nodes, seed, params)
+    declared = declared_constraints(cls)
+    if declared is None:
+        try:
+            inspect.signature(cls).bind(**kwargs)
+        except TypeError as exc:
             raise ConfigurationError(
-                f"{name}: bad value {key}={params[key]!r}: {single}; allowed parameters: {allowed}"
+                f"method {name!r}: its arguments do not fit its constructor: {exc}"
+            ) from None
+        return kwargs
+    allowed = ", ".join(method_parameters(name))
+    for key in sorted(kwargs):
+        if key not in declared:
+            continue
+        problem = parameter_problem(key, kwargs[key], declared[key])
+        if problem is not None:
+            raise ConfigurationError(
+                f"{name}: bad value {key}={kwargs[key]!r}: {problem}; allowed parameters: "
+                f"{allowed}"
             )
-    keys = ", ".join(sorted(params)) or "(defaults)"
-    raise ConfigurationError(f"{name}: bad combination of {keys}: {problem}")
+    return kwargs
 
 
 __all__ = [

@@ -1,4 +1,8 @@
-"""Helpers shared by the baselines: parameter checks, pin constraints, the demo nearest the mean."""
+"""Helpers shared by the baselines: the fitted check, pin constraints, the demo nearest the mean.
+
+(Their parameters are declared in each class's ``_parameter_constraints`` and checked by
+:mod:`mcelmap.parameters`.)
+"""
 
 from __future__ import annotations
 
@@ -8,26 +12,7 @@ import numpy as np
 
 from mcelmap.constraints import Constraint, ConstraintSet, compile_constraints, constraint_list
 from mcelmap.demonstrations import resample
-from mcelmap.errors import ConfigurationError, ConstraintError, NotFittedError
-
-
-def check_int(value: object, name: str, minimum: int) -> int:
-    """``value`` as an int >= ``minimum``, else :class:`ConfigurationError` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ConfigurationError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def check_positive(value: object, name: str, *, allow_zero: bool = False) -> float:
-    """``value`` as a finite float > 0 (>= 0 with ``allow_zero``), else ConfigurationError."""
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError, OverflowError):
-        number = np.nan
-    if not np.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
-        bound = ">= 0" if allow_zero else "> 0"
-        raise ConfigurationError(f"{name} must be a finite number {bound}, got {value!r}")
-    return number
+from mcelmap.errors import ConstraintError, NotFittedError
 
 
 def check_fitted(model: object, attribute: str) -> None:

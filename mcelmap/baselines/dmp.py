@@ -25,21 +25,21 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from numbers import Integral, Real
 
 import numpy as np
 from movement_primitives.dmp import DMP as _LibraryDMP
 
 from mcelmap.baselines._common import (
     check_fitted,
-    check_int,
-    check_positive,
     nearest_to_mean,
     pin_constraints,
     resampled_demonstrations,
 )
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
-from mcelmap.errors import ConfigurationError, ConstraintError
+from mcelmap.errors import ConstraintError
+from mcelmap.parameters import Interval, validate_parameters
 
 
 class DMP:
@@ -65,6 +65,14 @@ class DMP:
     n_features_in_ : d.
     """
 
+    _parameter_constraints = {
+        "n_nodes": [Interval(Integral, 2, None, closed="left")],
+        "n_weights_per_dim": [Interval(Integral, 2, None, closed="left")],
+        "dt": [Interval(Real, 0, 0.1, closed="right")],
+        "alpha_y": [Interval(Real, 0, None, closed="neither")],
+        "beta_y": [Interval(Real, 0, None, closed="neither")],
+    }
+
     def __init__(
         self,
         n_nodes: int = 100,
@@ -79,18 +87,10 @@ class DMP:
         self.alpha_y = alpha_y
         self.beta_y = beta_y
 
-    def _check_params(self) -> None:
-        check_int(self.n_nodes, "n_nodes", 2)
-        check_int(self.n_weights_per_dim, "n_weights_per_dim", 2)
-        if check_positive(self.dt, "dt") > 0.1:
-            raise ConfigurationError(f"dt must be in (0, 0.1], got {self.dt!r}")
-        check_positive(self.alpha_y, "alpha_y")
-        check_positive(self.beta_y, "beta_y")
-
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> DMP:
         """Imitate the demonstration nearest the mean of ``demos`` (list of (T_i, d) arrays);
         a fit that raises changes nothing."""
-        self._check_params()
+        validate_parameters(self)
         demos = validate_demonstrations(demos)
         index = nearest_to_mean(resampled_demonstrations(demos, self.n_nodes))
         demo = demos[index]

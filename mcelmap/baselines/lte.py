@@ -25,13 +25,13 @@ Choices, documented:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from numbers import Integral
 
 import numpy as np
 import scipy.linalg as sla
 
 from mcelmap.baselines._common import (
     check_fitted,
-    check_int,
     nearest_to_mean,
     pin_constraints,
     resampled_demonstrations,
@@ -39,6 +39,7 @@ from mcelmap.baselines._common import (
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
 from mcelmap.operators import laplacian_matrix
+from mcelmap.parameters import Interval, validate_parameters
 
 
 class LTE:
@@ -57,12 +58,14 @@ class LTE:
     n_features_in_ : d.
     """
 
+    _parameter_constraints = {"n_nodes": [Interval(Integral, 3, None, closed="left")]}
+
     def __init__(self, n_nodes: int = 100) -> None:
         self.n_nodes = n_nodes
 
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> LTE:
         """Choose the demonstration nearest the mean of ``demos`` (list of (T_i, d) arrays)."""
-        check_int(self.n_nodes, "n_nodes", 3)
+        validate_parameters(self)
         demos = validate_demonstrations(demos)
         resampled = resampled_demonstrations(demos, self.n_nodes)
         self.demo_index_ = nearest_to_mean(resampled)

@@ -46,18 +46,14 @@ from __future__ import annotations
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from numbers import Integral, Real
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.optimize import OptimizeResult, minimize
 
-from mcelmap.baselines._common import (
-    check_fitted,
-    check_int,
-    check_positive,
-    pin_constraints,
-)
+from mcelmap.baselines._common import check_fitted, pin_constraints
 from mcelmap.baselines.alignment import align_to_reference, moving_average
 from mcelmap.baselines.gmm import GaussianMixture, fit_gmm, gmr
 from mcelmap.constraints import Constraint
@@ -69,6 +65,7 @@ from mcelmap.errors import (
     DemonstrationError,
     SingularSystemError,
 )
+from mcelmap.parameters import Boolean, Interval, Options, WeightTriple, validate_parameters
 
 SPACES: tuple[str, ...] = ("position", "gradient", "laplacian")
 
@@ -233,6 +230,19 @@ class MCCB:
     n_features_in_ : d.
     """
 
+    _parameter_constraints = {
+        "n_nodes": [Interval(Integral, 3, None, closed="left")],
+        "n_components": [Interval(Integral, 1, None, closed="left")],
+        "smoothing_span": [Interval(Integral, 1, None, closed="left")],
+        "time_alignment": [Boolean()],
+        "weights": [Options(("auto",)), WeightTriple("(w_pos, w_grad, w_lap)")],
+        "reg_covar": [Interval(Real, 0, None, closed="neither")],
+        "gmm_tol": [Interval(Real, 0, None, closed="neither")],
+        "gmm_max_iter": [Interval(Integral, 1, None, closed="left")],
+        "seed": [Interval(Integral, 0, None, closed="left")],
+        "meta_max_iter": [Interval(Integral, 1, None, closed="left")],
+    }
+
     def __init__(
         self,
         n_nodes: int = 100,
@@ -257,35 +267,11 @@ class MCCB:
         self.seed = seed
         self.meta_max_iter = meta_max_iter
 
-    # ------------------------------------------------------------------ validation
-    def _check_params(self) -> np.ndarray | None:
-        check_int(self.n_nodes, "n_nodes", 3)
-        check_int(self.n_components, "n_components", 1)
-        check_int(self.smoothing_span, "smoothing_span", 1)
-        check_int(self.gmm_max_iter, "gmm_max_iter", 1)
-        check_int(self.seed, "seed", 0)
-        check_int(self.meta_max_iter, "meta_max_iter", 1)
-        check_positive(self.reg_covar, "reg_covar")
-        check_positive(self.gmm_tol, "gmm_tol")
-        if not isinstance(self.time_alignment, bool | np.bool_):
-            raise ConfigurationError(
-                f"time_alignment must be True or False, got {self.time_alignment!r}"
-            )
+    def _fixed_weights(self) -> np.ndarray | None:
+        """The fixed weights (3,), normalised to sum 1, or None for ``"auto"``."""
         if isinstance(self.weights, str):
-            if self.weights != "auto":
-                raise ConfigurationError(
-                    f"weights must be 'auto' or (w_pos, w_grad, w_lap), got {self.weights!r}"
-                )
             return None
-        try:
-            w = np.asarray(self.weights, dtype=np.float64)
-        except (TypeError, ValueError):
-            w = np.full(1, np.nan)
-        if w.shape != (3,) or not np.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
-            raise ConfigurationError(
-                f"weights must be 'auto' or three finite weights >= 0 with a positive sum, "
-                f"got {self.weights!r}"
-            )
+        w = np.asarray(self.weights, dtype=np.float64)
         return w / w.sum()
 
     # ------------------------------------------------------------------ public API
@@ -295,7 +281,8 @@ class MCCB:
         A fit that raises changes nothing: the model keeps its previous fit, or stays
         unfitted.
         """
-        fixed = self._check_params()
+        validate_parameters(self)
+        fixed = self._fixed_weights()
         demos = validate_demonstrations(demos)
         preprocessed = self._preprocess(demos)
         noise = coordinate_noise(preprocessed)

@@ -24,20 +24,20 @@ Documented choices:
 from __future__ import annotations
 
 from collections.abc import Sequence
+from numbers import Integral, Real
 
 import numpy as np
 from movement_primitives.promp import ProMP as _LibraryProMP
 
 from mcelmap.baselines._common import (
     check_fitted,
-    check_int,
-    check_positive,
     pin_constraints,
     resampled_demonstrations,
 )
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
 from mcelmap.errors import DemonstrationError, SingularSystemError
+from mcelmap.parameters import Interval, validate_parameters
 
 
 class ProMP:
@@ -62,6 +62,13 @@ class ProMP:
     n_features_in_ : d.
     """
 
+    _parameter_constraints = {
+        "n_nodes": [Interval(Integral, 2, None, closed="left")],
+        "n_weights_per_dim": [Interval(Integral, 2, None, closed="left")],
+        "n_iter": [Interval(Integral, 1, None, closed="left")],
+        "min_delta": [Interval(Real, 0, None, closed="neither")],
+    }
+
     def __init__(
         self,
         n_nodes: int = 100,
@@ -80,10 +87,7 @@ class ProMP:
         Raises :class:`~mcelmap.DemonstrationError` when the library's EM fails, as it does
         on coordinates of about 1e10 and more. A fit that raises changes nothing.
         """
-        check_int(self.n_nodes, "n_nodes", 2)
-        check_int(self.n_weights_per_dim, "n_weights_per_dim", 2)
-        check_int(self.n_iter, "n_iter", 1)
-        check_positive(self.min_delta, "min_delta")
+        validate_parameters(self)
         demos = validate_demonstrations(demos)
         resampled = resampled_demonstrations(demos, self.n_nodes)
         n_demos, _, n_dims = resampled.shape
