@@ -198,61 +198,72 @@ def compile_constraints(
     )
     for number, con in enumerate(constraints):
         what = f"constraint {number} ({type(con).__name__})"
-        if isinstance(con, Constraint):
-            node = _node(con.index, n_nodes, what)
-            dims = np.arange(n_dims) if con.dims is None else _dims(con.dims, n_dims, what)
-            point = _representable(
-                _vector(con.point, dims.size, f"{what}: point"), f"{what}: point"
-            )
-            clash = out.pinned[node, dims] & (out.values[node, dims] != point)
-            if clash.any():
-                dim = int(dims[clash][0])
-                raise ConstraintError(
-                    f"{what}: node {con.index} dimension {dim} is already pinned to "
-                    f"{out.values[node, dim]!r}; cannot also pin it to {point[clash][0]!r}"
-                )
-            out.pinned[node, dims] = True
-            out.values[node, dims] = point
-        elif isinstance(con, BallConstraint):
-            node = _node(con.index, n_nodes, what)
-            center = _representable(
-                _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
-            )
-            try:
-                radius = float(con.radius)
-            except (TypeError, ValueError):
-                radius = np.nan
-            if not np.isfinite(radius) or radius < 0:
-                raise ConstraintError(
-                    f"{what}: radius must be a finite number >= 0, got {con.radius!r}"
-                )
-            out.balls.append((node, center, radius))
-        elif isinstance(con, BoxConstraint):
-            node = _node(con.index, n_nodes, what)
-            center = _representable(
-                _vector(con.center, n_dims, f"{what}: center"), f"{what}: center"
-            )
-            half = _representable(
-                _vector(con.half_width, n_dims, f"{what}: half_width"), f"{what}: half_width"
-            )
-            if (half < 0).any():
-                raise ConstraintError(f"{what}: half_width must be >= 0, got {half}")
-            out.lower[node] = np.maximum(out.lower[node], center - half)
-            out.upper[node] = np.minimum(out.upper[node], center + half)
-        elif isinstance(con, WorkspaceBounds):
-            lower = _vector(con.lower, n_dims, f"{what}: lower")
-            upper = _vector(con.upper, n_dims, f"{what}: upper")
-            if np.isnan(lower).any() or np.isnan(upper).any():
-                raise ConstraintError(f"{what}: bounds contain NaN")
-            out.lower = np.maximum(out.lower, lower)
-            out.upper = np.minimum(out.upper, upper)
-        else:
+        add = next((f for kind, f in _ADD.items() if isinstance(con, kind)), None)
+        if add is None:
             raise ConstraintError(
                 f"{what}: not a constraint; use Constraint, BallConstraint, BoxConstraint or "
                 f"WorkspaceBounds"
             )
+        add(out, con, what)
     _check_consistent(out)
     return out
+
+
+def _add_pin(out: ConstraintSet, con: Constraint, what: str) -> None:
+    node = _node(con.index, out.n_nodes, what)
+    dims = np.arange(out.n_dims) if con.dims is None else _dims(con.dims, out.n_dims, what)
+    point = _representable(_vector(con.point, dims.size, f"{what}: point"), f"{what}: point")
+    clash = out.pinned[node, dims] & (out.values[node, dims] != point)
+    if clash.any():
+        dim = int(dims[clash][0])
+        raise ConstraintError(
+            f"{what}: node {con.index} dimension {dim} is already pinned to "
+            f"{out.values[node, dim]!r}; cannot also pin it to {point[clash][0]!r}"
+        )
+    out.pinned[node, dims] = True
+    out.values[node, dims] = point
+
+
+def _add_ball(out: ConstraintSet, con: BallConstraint, what: str) -> None:
+    node = _node(con.index, out.n_nodes, what)
+    center = _representable(_vector(con.center, out.n_dims, f"{what}: center"), f"{what}: center")
+    try:
+        radius = float(con.radius)
+    except (TypeError, ValueError):
+        radius = np.nan
+    if not np.isfinite(radius) or radius < 0:
+        raise ConstraintError(f"{what}: radius must be a finite number >= 0, got {con.radius!r}")
+    out.balls.append((node, center, radius))
+
+
+def _add_box(out: ConstraintSet, con: BoxConstraint, what: str) -> None:
+    node = _node(con.index, out.n_nodes, what)
+    center = _representable(_vector(con.center, out.n_dims, f"{what}: center"), f"{what}: center")
+    half = _representable(
+        _vector(con.half_width, out.n_dims, f"{what}: half_width"), f"{what}: half_width"
+    )
+    if (half < 0).any():
+        raise ConstraintError(f"{what}: half_width must be >= 0, got {half}")
+    out.lower[node] = np.maximum(out.lower[node], center - half)
+    out.upper[node] = np.minimum(out.upper[node], center + half)
+
+
+def _add_bounds(out: ConstraintSet, con: WorkspaceBounds, what: str) -> None:
+    lower = _vector(con.lower, out.n_dims, f"{what}: lower")
+    upper = _vector(con.upper, out.n_dims, f"{what}: upper")
+    if np.isnan(lower).any() or np.isnan(upper).any():
+        raise ConstraintError(f"{what}: bounds contain NaN")
+    out.lower = np.maximum(out.lower, lower)
+    out.upper = np.minimum(out.upper, upper)
+
+
+#: How compile_constraints merges each kind of constraint into the ConstraintSet.
+_ADD = {
+    Constraint: _add_pin,
+    BallConstraint: _add_ball,
+    BoxConstraint: _add_box,
+    WorkspaceBounds: _add_bounds,
+}
 
 
 def _check_consistent(cons: ConstraintSet) -> None:

@@ -12,7 +12,7 @@ and, per demonstration j with its own clustering K_j, W_j (eq. betas),
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,9 +40,6 @@ class Energies:
     def total(self) -> float:
         """The objective f_0 of eq. (opt)."""
         return self.approximation + self.stretch + self.bend
-
-    def as_dict(self) -> dict[str, float]:
-        return {**asdict(self), "total": self.total}
 
 
 # Edges and ribs are np.diff's differences (``a[1:] - a[:-1]``, once or twice) written out:

@@ -264,8 +264,7 @@ def check_method_params(
         problem = parameter_problem(key, kwargs[key], declared[key])
         if problem is not None:
             raise ConfigurationError(
-                f"{name}: bad value {key}={kwargs[key]!r}: {problem}; allowed parameters: "
-                f"{allowed}"
+                f"{name}: bad value {key}={kwargs[key]!r}: {problem}; allowed parameters: {allowed}"
             )
     return kwargs
 
