@@ -15,3 +15,17 @@ def random_demos(rng: np.random.Generator, n_demos: int, length: int, dims: int)
         base + 0.05 * rng.standard_normal(dims) * t + 0.01 * rng.standard_normal((length, dims))
         for _ in range(n_demos)
     ]
+
+
+def assert_holds(path: np.ndarray, constraints, tol: float = 1e-9) -> None:
+    """Every pin of ``constraints`` (Constraint objects) holds in ``path`` to ``tol``."""
+    for con in constraints:
+        dims = slice(None) if con.dims is None else list(con.dims)
+        np.testing.assert_allclose(path[con.index, dims], con.point, rtol=0, atol=tol)
+
+
+def dmp_goal_tolerance(demos, relative: float = 1e-3) -> float:
+    """The DMP approaches its goal without reaching it: a fraction of the demonstrations' size
+    (at most 6e-4 on the 25 LASA shapes; about 2e-2 on the noisy random demonstrations)."""
+    points = np.concatenate(demos)
+    return relative * float(np.ptp(points, axis=0).max())

@@ -1,4 +1,7 @@
-"""Method parameters: ``make_method(params=...)``, the ``--method`` grammar, the spec echo."""
+"""Method parameters on the command line: the ``--method`` grammar, the spec echo, plug-ins.
+
+(``make_method(params=...)`` and ``check_method_params`` are tested in
+tests/mcelmap/test_baselines.py.)"""
 
 import csv
 import json
@@ -12,9 +15,7 @@ import pytest
 from experiments import episode_row, episodes, rail
 from experiments.cli import MethodSpec, format_value, parse_method_specs, parse_value
 from experiments.data import rail as rail_data
-from mcelmap import MCElmap
-from mcelmap.baselines import ALL_METHODS, check_method_params, make_method, method_parameters
-from mcelmap.errors import ConfigurationError
+from mcelmap.baselines import ALL_METHODS
 
 # These fits run the default 10 EM iterations, which stop before the clustering settles
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
@@ -22,64 +23,6 @@ pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
 DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
-
-
-# ------------------------------------------------------------------ make_method
-
-
-def test_params_override_the_preset_the_node_count_and_the_seed():
-    model = make_method("cartesian", n_nodes=50, params={"weighting": "uniform", "n_nodes": 150})
-    assert isinstance(model, MCElmap)
-    assert (model.weighting, model.n_nodes) == ("uniform", 150)
-    per_node = make_method("uniform/per-node", params={"stretch_gain": 1})
-    assert (per_node.coordinate_scale, per_node.stretch_gain) == ("per-node", 1)
-    assert make_method("mccb", seed=3).seed == 3
-    assert make_method("mccb", seed=3, params={"seed": 5, "n_components": 2}).n_components == 2
-    assert make_method("mccb", seed=3, params={"seed": 5}).seed == 5
-
-
-@pytest.mark.parametrize("name", ALL_METHODS)
-def test_every_method_takes_its_class_parameters(name):
-    allowed = method_parameters(name)
-    assert "n_nodes" in allowed and "self" not in allowed
-    assert make_method(name, params={"n_nodes": 7}).n_nodes == 7
-
-
-def test_unknown_key_names_the_key_and_the_allowed_ones():
-    with pytest.raises(ConfigurationError) as info:
-        make_method("lte", params={"stretch_gain": 1})
-    assert "lte" in str(info.value) and "'stretch_gain'" in str(info.value)
-    assert "allowed: n_nodes" in str(info.value)
-
-
-@pytest.mark.parametrize(
-    ("name", "params", "key"),
-    [
-        ("mc-elmap", {"stretch_gain": -1}, "stretch_gain"),
-        ("mc-elmap", {"n_nodes": 150, "stretch_gain": "abc"}, "stretch_gain"),  # TypeError inside
-        ("mc-elmap", {"weighting": "best"}, "weighting"),
-        ("mccb", {"n_components": 0}, "n_components"),
-        ("lte", {"n_nodes": 2}, "n_nodes"),  # LTE checks in fit: a probe fit catches it
-        ("promp", {"n_iter": 0}, "n_iter"),
-        ("dmp", {"dt": 1.0}, "dt"),
-    ],
-)
-def test_bad_value_is_caught_before_fit_and_names_the_key(name, params, key):
-    if name not in ALL_METHODS:
-        pytest.skip(f"{name} is not installed")
-    with pytest.raises(ConfigurationError) as info:
-        check_method_params(name, params)
-    message = str(info.value)
-    assert f"bad value {key}=" in message and "allowed parameters: " in message
-    assert "n_nodes" in message.split("allowed parameters: ")[1]
-
-
-def test_good_values_pass_the_check_and_come_back_as_the_constructor_arguments():
-    kwargs = check_method_params("mc-elmap", {"weighting": (1, 0, 0), "n_nodes": 150})
-    assert kwargs == {"n_nodes": 150, "weighting": (1, 0, 0)}
-    assert check_method_params("lte", {"n_nodes": 30}) == {"n_nodes": 30}
-    assert check_method_params("cartesian", n_nodes=40) == {"n_nodes": 40, "weighting": "cartesian"}
-    assert check_method_params("mccb", seed=3) == {"n_nodes": 100, "seed": 3}
 
 
 # ------------------------------------------------------------------ the --method grammar

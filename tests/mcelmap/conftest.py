@@ -1,0 +1,26 @@
+"""Fixtures of the tests of mcelmap: NShape, and every method fitted to it (cached)."""
+
+from __future__ import annotations
+
+import pytest
+
+from mcelmap.baselines import PathMethod, make_method
+
+
+@pytest.fixture(scope="module")
+def nshape(lasa):
+    return lasa("NShape")
+
+
+@pytest.fixture(scope="module")
+def fitted(nshape):
+    """fitted(name): the method fitted to NShape with 100 nodes (cached; reproduce does not
+    modify it)."""
+    cache: dict[str, PathMethod] = {}
+
+    def get(name: str) -> PathMethod:
+        if name not in cache:
+            cache[name] = make_method(name, n_nodes=100).fit(nshape)
+        return cache[name]
+
+    return get
