@@ -53,6 +53,15 @@ def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np
         samples, NaN / inf values, or values beyond +-``MAX_ABS_COORDINATE`` (1e100), whose
         squares the fit cannot represent (the message names the demonstration and sample).
     """
+    demos = _demonstration_list(demos)
+    out: list[np.ndarray] = []
+    for i, demo in enumerate(demos):
+        out.append(_checked_demonstration(i, demo, out[0].shape[1] if out else None))
+    return out
+
+
+def _demonstration_list(demos: Sequence[np.ndarray] | np.ndarray) -> list:
+    """The demonstrations as a non-empty list (of arrays not yet checked)."""
     if isinstance(demos, np.ndarray):
         if demos.ndim == 2:
             demos = [demos]
@@ -71,44 +80,45 @@ def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np
         ) from exc
     if not demos:
         raise DemonstrationError("no demonstrations given: pass at least one (T, d) array")
-    out: list[np.ndarray] = []
-    for i, demo in enumerate(demos):
-        try:
-            arr = np.array(demo, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise DemonstrationError(f"demonstration {i} is not a numeric array: {exc}") from exc
-        if arr.ndim == 1:
-            arr = arr[:, None]
-        if arr.ndim != 2 or arr.shape[1] < 1:
-            raise DemonstrationError(
-                f"demonstration {i} must have shape (T, d), got shape {arr.shape}"
-            )
-        if arr.shape[0] < MIN_SAMPLES:
-            raise DemonstrationError(
-                f"demonstration {i} has {arr.shape[0]} samples; at least {MIN_SAMPLES} are "
-                f"needed for its Laplacian"
-            )
-        if arr.shape[1] != (d := out[0].shape[1] if out else arr.shape[1]):
-            raise DemonstrationError(
-                f"demonstration {i} has dimension {arr.shape[1]} but demonstration 0 has {d}"
-            )
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            sample, dim = np.argwhere(bad)[0]
-            raise DemonstrationError(
-                f"demonstration {i} has a non-finite value ({arr[sample, dim]}) at sample "
-                f"{sample}, dimension {dim}; {int(bad.sum())} such values in all"
-            )
-        huge = np.abs(arr) > MAX_ABS_COORDINATE
-        if huge.any():
-            sample, dim = np.argwhere(huge)[0]
-            raise DemonstrationError(
-                f"demonstration {i} has a value of {arr[sample, dim]:.3g} at sample {sample}, "
-                f"dimension {dim}, beyond +-{MAX_ABS_COORDINATE:.0e}: the fit's sums of squared "
-                f"coordinates would overflow float64; express the data in larger units"
-            )
-        out.append(arr)
-    return out
+    return demos
+
+
+def _checked_demonstration(i: int, demo: object, n_dims: int | None) -> np.ndarray:
+    """Demonstration ``i`` as a float64 (T, d) array, d = ``n_dims`` (that of demonstration
+    0; None for demonstration 0 itself), else :class:`DemonstrationError`."""
+    try:
+        arr = np.array(demo, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise DemonstrationError(f"demonstration {i} is not a numeric array: {exc}") from exc
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[1] < 1:
+        raise DemonstrationError(f"demonstration {i} must have shape (T, d), got shape {arr.shape}")
+    if arr.shape[0] < MIN_SAMPLES:
+        raise DemonstrationError(
+            f"demonstration {i} has {arr.shape[0]} samples; at least {MIN_SAMPLES} are "
+            f"needed for its Laplacian"
+        )
+    if n_dims is not None and arr.shape[1] != n_dims:
+        raise DemonstrationError(
+            f"demonstration {i} has dimension {arr.shape[1]} but demonstration 0 has {n_dims}"
+        )
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        sample, dim = np.argwhere(bad)[0]
+        raise DemonstrationError(
+            f"demonstration {i} has a non-finite value ({arr[sample, dim]}) at sample "
+            f"{sample}, dimension {dim}; {int(bad.sum())} such values in all"
+        )
+    huge = np.abs(arr) > MAX_ABS_COORDINATE
+    if huge.any():
+        sample, dim = np.argwhere(huge)[0]
+        raise DemonstrationError(
+            f"demonstration {i} has a value of {arr[sample, dim]:.3g} at sample {sample}, "
+            f"dimension {dim}, beyond +-{MAX_ABS_COORDINATE:.0e}: the fit's sums of squared "
+            f"coordinates would overflow float64; express the data in larger units"
+        )
+    return arr
 
 
 @dataclass(frozen=True)

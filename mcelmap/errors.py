@@ -31,7 +31,9 @@ class SingularSystemError(MCElmapError):
 
 
 class ConfigurationError(MCElmapError):
-    """An estimator parameter is invalid (reported when ``fit`` validates it)."""
+    """An estimator parameter is invalid: reported when ``fit`` checks the parameters its
+    class declares (:mod:`mcelmap.parameters`), or by
+    :func:`mcelmap.baselines.check_method_params` before any fit."""
 
 
 class NotFittedError(MCElmapError):

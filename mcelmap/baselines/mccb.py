@@ -286,46 +286,8 @@ class MCCB:
         demos = validate_demonstrations(demos)
         preprocessed = self._preprocess(demos)
         noise = coordinate_noise(preprocessed)
-        spaces = tuple(
-            _fit_space(
-                name,
-                op,
-                preprocessed,
-                self.n_components,
-                float(self.reg_covar),
-                float(self.gmm_tol),
-                int(self.gmm_max_iter),
-                int(self.seed),
-                noise,
-            )
-            for name, op in zip(SPACES, mccb_operators(self.n_nodes), strict=True)
-        )
-        for space in spaces:
-            if not space.gmm.converged:
-                warnings.warn(
-                    f"MCCB: the GMM EM of the {space.name} space stopped at gmm_max_iter="
-                    f"{self.gmm_max_iter} with its log-likelihood still changing by more than "
-                    f"gmm_tol={self.gmm_tol}; raise gmm_max_iter for a converged mixture",
-                    ConvergenceWarning,
-                    stacklevel=2,
-                )
-        mean_costs = np.array([s.cost(preprocessed).mean() for s in spaces])
-        rounding = np.array([s.rounding_cost(noise) for s in spaces])
-        if not (mean_costs > rounding).all():
-            k = int(np.argmax(mean_costs <= rounding))
-            raise DemonstrationError(
-                f"MCCB: the demonstrations match their {SPACES[k]} GMR to rounding error (mean "
-                f"cost {mean_costs[k]:.2g}, rounding alone {rounding[k]:.2g}), so its scaling "
-                f"factor is undefined; a straight, evenly sampled demonstration does this: use "
-                f"another method (e.g. 'cartesian' or 'lte') for it"
-            )
-        quads = [s.quadratic() for s in spaces]
-        balance = _CostBalance(
-            scales=mean_costs / mean_costs.sum(),
-            hessians=np.stack([q[0] for q in quads]),
-            gradients=np.stack([q[1] for q in quads]),
-            constants=np.array([q[2] for q in quads]),
-        )
+        spaces = self._encode(preprocessed, noise)
+        balance = _cost_balance(spaces, preprocessed, noise)
         if fixed is None:
             weights, meta_result = _meta_optimise(balance, preprocessed, int(self.meta_max_iter))
             n_iter, converged = int(meta_result.nit), bool(meta_result.success)
@@ -392,6 +354,34 @@ class MCCB:
         return np.array([s.cost(path[None])[0] for s in self.spaces_])
 
     # ------------------------------------------------------------------ internals
+    def _encode(self, preprocessed: np.ndarray, noise: float) -> tuple[CoordinateModel, ...]:
+        """Step 3: the GMM / GMR of each space; a ConvergenceWarning for a mixture whose EM
+        stopped at ``gmm_max_iter``."""
+        spaces = tuple(
+            _fit_space(
+                name,
+                op,
+                preprocessed,
+                self.n_components,
+                float(self.reg_covar),
+                float(self.gmm_tol),
+                int(self.gmm_max_iter),
+                int(self.seed),
+                noise,
+            )
+            for name, op in zip(SPACES, mccb_operators(self.n_nodes), strict=True)
+        )
+        for space in spaces:
+            if not space.gmm.converged:
+                warnings.warn(
+                    f"MCCB: the GMM EM of the {space.name} space stopped at gmm_max_iter="
+                    f"{self.gmm_max_iter} with its log-likelihood still changing by more than "
+                    f"gmm_tol={self.gmm_tol}; raise gmm_max_iter for a converged mixture",
+                    ConvergenceWarning,
+                    stacklevel=3,
+                )
+        return spaces
+
     def _preprocess(self, demos: list[np.ndarray]) -> np.ndarray:
         reference = demos[0]
         if self.time_alignment:
@@ -455,6 +445,31 @@ class _CostBalance:
             ) from exc
         x[free] = sla.cho_solve(factor, rhs, check_finite=False)
         return x
+
+
+def _cost_balance(
+    spaces: tuple[CoordinateModel, ...], preprocessed: np.ndarray, noise: float
+) -> _CostBalance:
+    """Steps 4-5: the scales s_k (the mean cost of the demonstrations in each space) and the
+    quadratic forms of the costs. Raises :class:`DemonstrationError` when the demonstrations
+    match a space's GMR to rounding error, which leaves its scale undefined."""
+    mean_costs = np.array([s.cost(preprocessed).mean() for s in spaces])
+    rounding = np.array([s.rounding_cost(noise) for s in spaces])
+    if not (mean_costs > rounding).all():
+        k = int(np.argmax(mean_costs <= rounding))
+        raise DemonstrationError(
+            f"MCCB: the demonstrations match their {SPACES[k]} GMR to rounding error (mean "
+            f"cost {mean_costs[k]:.2g}, rounding alone {rounding[k]:.2g}), so its scaling "
+            f"factor is undefined; a straight, evenly sampled demonstration does this: use "
+            f"another method (e.g. 'cartesian' or 'lte') for it"
+        )
+    quads = [s.quadratic() for s in spaces]
+    return _CostBalance(
+        scales=mean_costs / mean_costs.sum(),
+        hessians=np.stack([q[0] for q in quads]),
+        gradients=np.stack([q[1] for q in quads]),
+        constants=np.array([q[2] for q in quads]),
+    )
 
 
 def _meta_objective(balance: _CostBalance, demos: np.ndarray, weights: np.ndarray) -> float:
