@@ -28,7 +28,7 @@ config=None, recorder=None) -> EpisodeResult``
     reported in the result (``reason``), never raised; only arguments that are wrong
     whatever the path (skill, mode, object pose, demonstration times) raise ValueError.
 ``run_task(task, trajectory, *, mode, recorder) -> EpisodeResult``
-    The same for any composed scene (a :class:`envs.tasks.RailTask`, whose ``config`` gives
+    The same for any composed scene (a :class:`envs.task.RailTask`, whose ``config`` gives
     the clocks) and an :class:`envs.trajectory.Trajectory`
     (:func:`envs.trajectory.time_parametrize`), followed by a :class:`PathFollower`.
 ``make(skill, placement=0, obj_pose=None, seed=None, *, control="pose", ...)``
@@ -36,7 +36,8 @@ config=None, recorder=None) -> EpisodeResult``
     actions, observations, the skill's reward (:mod:`envs.environment`); ``envs.gym.make``
     gives a Gymnasium ``Env`` of it.
 ``get_skill(name) -> Skill``, ``skill_names()``, ``register(skill)``
-    The skills (:mod:`envs.skill`; the built-in ones in :mod:`envs.skills`, one module each).
+    The skills (the registry: :mod:`envs.skills`; the built-in ones in its modules, one each;
+    the :class:`Skill` type: :mod:`envs.skills.base`; both re-exported by :mod:`envs.skill`).
 ``EpisodeResult``
     ``success`` (completed, task success, no unwanted contact), ``reason`` ('' or
     "path: ...", "start: ...", "ik: ...", "unstable: ...", "error: ..."),
@@ -78,14 +79,14 @@ Task summaries (:mod:`envs.skills`), each with ``success``:
     (:mod:`envs.render`).
 ``make_task(skill, obj_pose, config=None, control="pose") / compile_task(task) -> (MjModel,
 MjData)``
-    The scenes themselves (:mod:`envs.tasks`, entities in :mod:`envs.props`,
+    The scenes themselves (:mod:`envs.task`, entities in :mod:`envs.props`,
     :mod:`envs.robot`, :mod:`envs.tools`), compiled with the arm at home.
 
 Modules: :mod:`envs.robot` (UR5e entity, DH kinematics), :mod:`envs.tools` (presser,
 pen), :mod:`envs.props` (table, button panel, block, target, whiteboard; the design log
-of every placement and parameter, measured on the data), :mod:`envs.tasks` (the scene's
-composition and hooks), :mod:`envs.skill` (what a skill is, the registry),
-:mod:`envs.skills` (one module per skill: scene, monitor, summary), :mod:`envs.config` (the
+of every placement and parameter, measured on the data), :mod:`envs.task` (the scene's
+composition and hooks), :mod:`envs.skills` (the registry; one module per skill: scene,
+monitor, summary; :mod:`envs.skills.base`: what a skill is), :mod:`envs.config` (the
 episode's clocks and tolerances), :mod:`envs.control` (pose and joint controllers),
 :mod:`envs.tracker` (mink IK and the start), :mod:`envs.trajectory` (time
 parametrisation), :mod:`envs.events` (event log, contact classes), :mod:`envs.episode`
@@ -112,12 +113,13 @@ from envs.episode import (  # noqa: E402
 from envs.events import Event  # noqa: E402
 from envs.geometry import GeomDescription, scene_geometry  # noqa: E402
 from envs.render import SCENE_CAMERA, FrameRenderer, camera_eye  # noqa: E402
-from envs.skill import Skill, get_skill, register, skill_names  # noqa: E402
+from envs.skills import get_skill, make_task, register, skill_names  # noqa: E402
+from envs.skills.base import Skill  # noqa: E402
 from envs.skills.press import ButtonScore, PressSummary  # noqa: E402
 from envs.skills.push import PushSummary  # noqa: E402
 from envs.skills.reach import ReachSummary  # noqa: E402
 from envs.skills.write import WriteSummary  # noqa: E402
-from envs.tasks import compile_task, make_task  # noqa: E402
+from envs.task import compile_task  # noqa: E402
 from envs.tracker import StartResult, TrackerConfig  # noqa: E402
 from envs.trajectory import Trajectory, resample_quaternions, time_parametrize  # noqa: E402
 

@@ -35,7 +35,7 @@ from dm_control import composer
 
 from envs.config import EpisodeConfig
 from envs.props import check_pose
-from envs.skill import get_skill
+from envs.skills import get_skill
 
 
 def make(

@@ -1,7 +1,7 @@
 """Run one episode: a path, a skill and an object pose in, an :class:`EpisodeResult` out.
 
 The path is followed by an agent, :class:`PathFollower`, acting in the skill's task
-(:class:`envs.tasks.RailTask`) through the task's own hooks, the same ones a
+(:class:`envs.task.RailTask`) through the task's own hooks, the same ones a
 ``composer.Environment`` (:func:`envs.make`) calls; this module steps them on its own time
 grid so that the last control period can be shorter and nothing is computed that the
 result does not use.  Steps of :func:`run_task`:
@@ -51,8 +51,8 @@ from envs.config import EpisodeConfig
 from envs.events import Event
 from envs.geometry import XYZW, GeomDescription, scene_geometry
 from envs.props import check_pose
-from envs.skill import canonical_skill
-from envs.tasks import RailTask, make_task
+from envs.skills import canonical_skill, make_task
+from envs.task import RailTask
 from envs.tracker import StartResult
 from envs.trajectory import Trajectory, node_times, time_parametrize
 
@@ -81,7 +81,7 @@ class TimeSeries:
             targets (S,), N.
         task: the task's series, e.g. ``button_travel`` (S, n_caps) m, ``block_pos``
             (S, 3) m, ``pen_force`` (S,) N (documented on each task class of
-            :mod:`envs.tasks`).
+            :mod:`envs.skills`).
         body_names: MuJoCo body names (nbody,), the index of ``body_pos``/``body_quat``.
         body_pos: world positions of all bodies (S, nbody, 3), m.
         body_quat: world orientations of all bodies (S, nbody, 4), xyzw.
@@ -136,7 +136,7 @@ class EpisodeResult:
             episode that never started (``reason`` says why). invalid_reason: why an episode
             that ran is not valid ('' otherwise).
         completed: the trajectory ran to its end.
-        task: the task summary (:class:`envs.tasks.PressSummary`, ``PushSummary``,
+        task: the task summary (:class:`envs.skills.press.PressSummary`, ``PushSummary``,
             ``ReachSummary`` or ``WriteSummary``), None if the episode never started.
         events: the event log, in time order (:class:`envs.events.Event`).
         tracking_rms, tracking_max: actual tool tip vs target over the tracked steps, m.
@@ -271,7 +271,7 @@ def run_episode(
 
     Args:
         skill: a registered skill ("press", "push", "reach", "write", the RAIL names, or
-            ``package.module:NAME``; see :func:`envs.skill.get_skill`).
+            ``package.module:NAME``; see :func:`envs.skills.get_skill`).
         path: tool-tip path (M, 3), m, robot base frame (= world frame).
         obj_pose: the object pose (7,): position m + quaternion xyzw (RAIL ``obj``;
             its (N, 7) form is accepted).

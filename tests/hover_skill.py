@@ -15,7 +15,7 @@ from dm_control.composer.observation import observable
 
 from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
 from envs.skills.reach import PLACEMENTS
-from envs.tasks import RailTask, TaskMonitor
+from envs.task import RailTask, TaskMonitor
 
 RADIUS = 0.05
 

@@ -19,8 +19,8 @@ from dm_control.composer.observation import observable
 
 from envs.events import HysteresisDetector
 from envs.props import ButtonPanel, ButtonParams
-from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
-from envs.tasks import RailTask, TaskMonitor
+from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
+from envs.task import RailTask, TaskMonitor
 
 #: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
 PLACEMENTS = (
@@ -175,34 +175,32 @@ def _success_text() -> str:
             "press of each in the demonstrated (panel) order")  # fmt: skip
 
 
-PRESS = register(
-    Skill(
-        name="press",
-        task=PressTask,
-        summary=PressSummary,
-        data="PRESSING",
-        placements=PLACEMENTS,
-        success_text=_success_text,
-        signal=SignalPlot(
-            "button_travel",
-            "cap travel (mm)",
-            1e3,
-            "Cap travel per episode (one colour per episode): first cap solid, second dashed; "
-            "dotted: the press threshold",
-            threshold=ButtonParams().press_threshold,
-        ),  # fmt: skip
-        report_column=ReportColumn(
-            "presses (mean)",
-            "n_presses",
-            1.0,
-            2,
-            "press onsets per episode over both caps (a count)",
-        ),
-        recorded={
-            "button_travel": RecordedSignal("button_travel_m", "cap"),
-            "button_force": RecordedSignal("contact_force_n", "cap"),
-        },
-        extra_cells=_extra_cells,
-        extra_columns=("cap_0_presses", "cap_1_presses", "first_onset"),
-    )
+PRESS = Skill(
+    name="press",
+    task=PressTask,
+    summary=PressSummary,
+    data="PRESSING",
+    placements=PLACEMENTS,
+    success_text=_success_text,
+    signal=SignalPlot(
+        "button_travel",
+        "cap travel (mm)",
+        1e3,
+        "Cap travel per episode (one colour per episode): first cap solid, second dashed; "
+        "dotted: the press threshold",
+        threshold=ButtonParams().press_threshold,
+    ),  # fmt: skip
+    report_column=ReportColumn(
+        "presses (mean)",
+        "n_presses",
+        1.0,
+        2,
+        "press onsets per episode over both caps (a count)",
+    ),
+    recorded={
+        "button_travel": RecordedSignal("button_travel_m", "cap"),
+        "button_force": RecordedSignal("contact_force_n", "cap"),
+    },
+    extra_cells=_extra_cells,
+    extra_columns=("cap_0_presses", "cap_1_presses", "first_onset"),
 )

@@ -21,8 +21,8 @@ from dm_control.composer.observation import observable
 
 from envs.geometry import XYZW
 from envs.props import Block, BlockParams
-from envs.skill import ReportColumn, SignalPlot, Skill, register
-from envs.tasks import RailTask, TaskMonitor
+from envs.skills.base import ReportColumn, SignalPlot, Skill
+from envs.task import RailTask, TaskMonitor
 
 #: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
 PLACEMENTS = (
@@ -173,27 +173,25 @@ def _success_text() -> str:
             f"it ends tilted less than {MAX_TILT:g} rad")  # fmt: skip
 
 
-PUSH = register(
-    Skill(
-        name="push",
-        task=PushTask,
-        summary=PushSummary,
-        data="PUSHING",
-        placements=PLACEMENTS,
-        success_text=_success_text,
-        signal=SignalPlot(
-            "block_pos",
-            "block displacement (mm)",
-            1e3,
-            "Block displacement from its start, per episode",
-            from_start=True,
-        ),
-        report_column=ReportColumn(
-            "goal distance (mm)",
-            "final_goal_distance",
-            1e3,
-            1,
-            "the block centre's final horizontal distance to the goal centre",
-        ),
-    )
+PUSH = Skill(
+    name="push",
+    task=PushTask,
+    summary=PushSummary,
+    data="PUSHING",
+    placements=PLACEMENTS,
+    success_text=_success_text,
+    signal=SignalPlot(
+        "block_pos",
+        "block displacement (mm)",
+        1e3,
+        "Block displacement from its start, per episode",
+        from_start=True,
+    ),
+    report_column=ReportColumn(
+        "goal distance (mm)",
+        "final_goal_distance",
+        1e3,
+        1,
+        "the block centre's final horizontal distance to the goal centre",
+    ),
 )

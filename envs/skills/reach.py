@@ -16,8 +16,8 @@ import numpy as np
 from dm_control.composer.observation import observable
 
 from envs.props import TargetRegion
-from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
-from envs.tasks import RailTask, TaskMonitor
+from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
+from envs.task import RailTask, TaskMonitor
 
 #: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
 PLACEMENTS = (
@@ -100,29 +100,27 @@ class _ReachMonitor(TaskMonitor):
         return self.summary_
 
 
-REACH = register(
-    Skill(
-        name="reach",
-        task=ReachTask,
-        summary=ReachSummary,
-        data="REACHING",
-        placements=PLACEMENTS,
-        success_text=lambda: (
-            f"the tool tip comes within {TARGET_RADIUS * 1e3:g} mm of the target's centre"
-        ),
-        signal=SignalPlot(
-            "target_distance",
-            "distance to target (mm)",
-            1e3,
-            "Tool-tip distance to the target centre, per episode",
-        ),
-        report_column=ReportColumn(
-            "closest approach (mm)",
-            "closest_approach",
-            1e3,
-            1,
-            "the smallest tool tip - target centre distance",
-        ),
-        recorded={"target_distance": RecordedSignal("target_distance_m")},
-    )
+REACH = Skill(
+    name="reach",
+    task=ReachTask,
+    summary=ReachSummary,
+    data="REACHING",
+    placements=PLACEMENTS,
+    success_text=lambda: (
+        f"the tool tip comes within {TARGET_RADIUS * 1e3:g} mm of the target's centre"
+    ),
+    signal=SignalPlot(
+        "target_distance",
+        "distance to target (mm)",
+        1e3,
+        "Tool-tip distance to the target centre, per episode",
+    ),
+    report_column=ReportColumn(
+        "closest approach (mm)",
+        "closest_approach",
+        1e3,
+        1,
+        "the smallest tool tip - target centre distance",
+    ),
+    recorded={"target_distance": RecordedSignal("target_distance_m")},
 )

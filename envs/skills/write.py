@@ -18,8 +18,8 @@ import numpy as np
 from dm_control.composer.observation import observable
 
 from envs.props import Whiteboard
-from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
-from envs.tasks import RailTask, TaskMonitor
+from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
+from envs.task import RailTask, TaskMonitor
 
 #: The RAIL object pose (position m, quaternion xyzw) of the one placement.
 PLACEMENTS = ((0.43, -0.555, -0.022, 0.0, 0.0, 0.0, 1.0),)
@@ -128,31 +128,29 @@ class _WriteMonitor(TaskMonitor):
         )
 
 
-WRITE = register(
-    Skill(
-        name="write",
-        task=WriteTask,
-        summary=WriteSummary,
-        data="WRITING",
-        placements=PLACEMENTS,
-        success_text=lambda: (
-            "the pen's nib touches the board during at least "
-            f"{MIN_PEN_ON_FRACTION:.0%} of the motion"
-        ),
-        signal=SignalPlot(
-            "pen_compression", "pen compression (mm)", 1e3, "Pen spring compression, per episode"
-        ),
-        report_column=ReportColumn(
-            "pen on board",
-            "pen_on_fraction",
-            1.0,
-            2,
-            "the fraction of the motion with the nib on the board (no unit)",
-        ),
-        recorded={"pen_compression": RecordedSignal("pen_compression_m")},
-        extra_cells=lambda summary: {"ink_points": len(summary.trace)},
-        extra_columns=("ink_points",),
-        trace="trace",
-        pooled_starts=True,
-    )
+WRITE = Skill(
+    name="write",
+    task=WriteTask,
+    summary=WriteSummary,
+    data="WRITING",
+    placements=PLACEMENTS,
+    success_text=lambda: (
+        "the pen's nib touches the board during at least "
+        f"{MIN_PEN_ON_FRACTION:.0%} of the motion"
+    ),
+    signal=SignalPlot(
+        "pen_compression", "pen compression (mm)", 1e3, "Pen spring compression, per episode"
+    ),
+    report_column=ReportColumn(
+        "pen on board",
+        "pen_on_fraction",
+        1.0,
+        2,
+        "the fraction of the motion with the nib on the board (no unit)",
+    ),
+    recorded={"pen_compression": RecordedSignal("pen_compression_m")},
+    extra_cells=lambda summary: {"ink_points": len(summary.trace)},
+    extra_columns=("ink_points",),
+    trace="trace",
+    pooled_starts=True,
 )

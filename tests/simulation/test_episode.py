@@ -9,8 +9,8 @@ import pytest
 from envs import episode
 from envs.episode import EpisodeConfig, run_episode, run_task
 from envs.props import ButtonParams
+from envs.skills import make_task
 from envs.skills.press import PressTask
-from envs.tasks import make_task
 from envs.trajectory import time_parametrize
 
 #: The first configuration's button pose (PRESSING user 1, demonstration 0).

@@ -7,8 +7,8 @@ import pytest
 from envs.events import ROLE_ARM, ROLE_SUPPORT, ROLE_TARGET, ROLE_TOOL, ROLE_WORKING
 from envs.geometry import scene_geometry
 from envs.props import TABLE_TOP_Z, ButtonParams, local_to_world, yaw_of
-from envs.skill import canonical_skill
-from envs.tasks import compile_task, make_task
+from envs.skills import canonical_skill, make_task
+from envs.task import compile_task
 
 SKILLS = ["PRESSING", "PUSHING", "REACHING", "WRITING"]
 
