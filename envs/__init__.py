@@ -35,7 +35,7 @@ config=None, recorder=None) -> EpisodeResult``
     The scene as a ``dm_control.composer.Environment`` any agent can drive: pose or joint
     actions, observations, the skill's reward (:mod:`envs.environment`); ``envs.gym.make``
     gives a Gymnasium ``Env`` of it.
-``get_skill(name) -> Skill``, ``skill_names()``, ``register(skill)``
+``get_skill(name) -> Skill``, ``skill_names()``, ``register(skill)``, ``UnknownSkillError``
     The skills (the registry: :mod:`envs.skills`; the built-in ones in its modules, one each;
     the :class:`Skill` type: :mod:`envs.skills.base`; both re-exported by :mod:`envs.skill`).
 ``EpisodeResult``
@@ -60,6 +60,13 @@ Task summaries (:mod:`envs.skills`), each with ``success``:
     ``time_within`` s (within the 3 cm tolerance), ``final_distance``.  write
     ``WriteSummary``: ``pen_on_fraction``, ``trace`` (K, 3) ink points on the board,
     ``trace_times`` (K,), ``peak_force``.
+``describe_event(event) -> str``
+    An event's text with its magnitude's unit, ``"<bodies>: <what> <value> <unit>"`` (lengths
+    in mm, forces in N, angles in rad), from the :class:`EventKind` its module declares (a
+    skill's own kinds: ``Skill.events``).
+``MODES``, ``JOINT_NAMES``, ``GEOM_KINDS``
+    The simulation modes (``"dynamic"``, ``"kinematic"``), the arm's joint names (the order of
+    ``q``) and the geom types a recording draws (``GeomDescription.type`` but ``"mesh"``).
 ``TimeSeries`` (``result.series``, S control steps; None with ``record=False``)
     ``time`` (S,), ``q`` / ``q_ref`` (S, 6) rad, ``target`` / ``tip`` (S, 3) m,
     ``contact_force`` (S,) N (tool on the task targets), ``task`` (dict: press
@@ -99,7 +106,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from envs.config import EpisodeConfig  # noqa: E402
+from envs.config import MODES, EpisodeConfig  # noqa: E402
 from envs.environment import make  # noqa: E402
 from envs.episode import (  # noqa: E402
     TOOL_DOWN_XYZW,
@@ -110,10 +117,18 @@ from envs.episode import (  # noqa: E402
     run_episode,
     run_task,
 )
-from envs.events import Event  # noqa: E402
-from envs.geometry import GeomDescription, scene_geometry  # noqa: E402
+from envs.events import Event, EventKind  # noqa: E402
+from envs.geometry import GEOM_KINDS, GeomDescription, scene_geometry  # noqa: E402
 from envs.render import SCENE_CAMERA, FrameRenderer, camera_eye  # noqa: E402
-from envs.skills import get_skill, make_task, register, skill_names  # noqa: E402
+from envs.robot import JOINT_NAMES  # noqa: E402
+from envs.skills import (  # noqa: E402
+    UnknownSkillError,
+    describe_event,
+    get_skill,
+    make_task,
+    register,
+    skill_names,
+)
 from envs.skills.base import Skill  # noqa: E402
 from envs.skills.press import ButtonScore, PressSummary  # noqa: E402
 from envs.skills.push import PushSummary  # noqa: E402
@@ -124,12 +139,16 @@ from envs.tracker import StartResult, TrackerConfig  # noqa: E402
 from envs.trajectory import Trajectory, resample_quaternions, time_parametrize  # noqa: E402
 
 __all__ = [
+    "GEOM_KINDS",
+    "JOINT_NAMES",
+    "MODES",
     "SCENE_CAMERA",
     "TOOL_DOWN_XYZW",
     "ButtonScore",
     "EpisodeConfig",
     "EpisodeResult",
     "Event",
+    "EventKind",
     "FrameRenderer",
     "GeomDescription",
     "PathFollower",
@@ -142,9 +161,11 @@ __all__ = [
     "TimeSeries",
     "TrackerConfig",
     "Trajectory",
+    "UnknownSkillError",
     "WriteSummary",
     "camera_eye",
     "compile_task",
+    "describe_event",
     "get_skill",
     "make",
     "make_task",

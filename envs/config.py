@@ -14,6 +14,11 @@ import numpy as np
 
 from envs.tracker import TrackerConfig
 
+#: The simulation modes of an episode: "dynamic" (position servos with velocity
+#: feed-forward, physics stepped) or "kinematic" (the arm placed on the IK solution, nothing
+#: else moves: for tracking checks only).
+MODES = ("dynamic", "kinematic")
+
 
 @dataclass(frozen=True)
 class EpisodeConfig:

@@ -26,9 +26,16 @@ import mujoco
 import numpy as np
 
 from envs.config import EpisodeConfig
-from envs.events import EventLog
+from envs.events import EventKind, EventLog
 from envs.robot import JOINT_NAMES
 from envs.tracker import StartResult, Tracker
+
+#: A joint of the IK solution entered the margin of its range (the joint's angle).
+JOINT_LIMIT = EventKind("joint_limit", "angle", "rad")
+#: The IK reference tip is more than ``follow_tolerance`` from the target (that distance).
+IK_CANNOT_FOLLOW = EventKind("ik_cannot_follow", "reference tip error", "m")
+#: The events the controllers log.
+CONTROL_EVENTS = (JOINT_LIMIT, IK_CANNOT_FOLLOW)
 
 
 @dataclass(frozen=True)
@@ -158,7 +165,7 @@ class PoseController(Controller):
                     f"ik: cannot follow (reference tip {np.sqrt(ref_err2) * 1e3:.1f} mm "
                     f"from the target at t = {now + (steps - 1) * cfg.dt:.3f} s)"
                 )
-                self.log.add(now, "ik_cannot_follow", (), np.sqrt(ref_err2))
+                self.log.add(now, IK_CANNOT_FOLLOW.kind, (), np.sqrt(ref_err2))
 
     def _check_limits(self, now: float) -> None:
         q = self.tracker.q
@@ -166,7 +173,7 @@ class PoseController(Controller):
         if near.any() or self._near_limit.any():
             for j in np.flatnonzero(near & ~self._near_limit):
                 self.joint_limit_hits += 1
-                self.log.add(now, "joint_limit", (JOINT_NAMES[j],), float(q[j]))
+                self.log.add(now, JOINT_LIMIT.kind, (JOINT_NAMES[j],), float(q[j]))
             self._near_limit = near
 
 

@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from envs.config import EpisodeConfig
+from envs.config import MODES, EpisodeConfig
 from envs.events import Event
 from envs.geometry import XYZW, GeomDescription, scene_geometry
 from envs.props import check_pose
@@ -60,7 +60,6 @@ logger = logging.getLogger(__name__)
 
 #: Tool-down orientation of the tip frame (xyzw): flange z along world -z, x along world x.
 TOOL_DOWN_XYZW = np.array([1.0, 0.0, 0.0, 0.0])
-MODES = ("dynamic", "kinematic")
 
 #: Called after every control step with (time s, model, data).
 StepCallback = Callable[[float, mujoco.MjModel, mujoco.MjData], None]

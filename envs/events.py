@@ -1,7 +1,12 @@
-"""Event log and per-step detectors.
+"""Event log, event kinds and per-step detectors.
 
 * :class:`Event`: (time s, kind, bodies, magnitude); the magnitude's unit depends on the
   kind (see :class:`EventLog`).
+* :class:`EventKind`: what an event kind's magnitude is and its SI unit, declared by the
+  module that logs the kind (the contact events here, :data:`CONTACT_EVENTS`; the
+  controller's in :mod:`envs.control`; ``unstable`` in :mod:`envs.task`; a skill's own in its
+  :class:`envs.skills.base.Skill`); :func:`describe` is an event's text with its unit
+  (``envs.describe_event`` knows every kind of the registered skills).
 * :class:`ContactMonitor` classifies MuJoCo contacts by the roles of their geoms
   (``ROLE_*``: arm, tool, working geom of the tool, target, prop, support) into
 
@@ -73,15 +78,66 @@ class Event:
     magnitude: float = 0.0
 
 
+#: SI unit of an event's magnitude -> (the unit its text shows, the factor to it).
+DISPLAY_UNITS = {"m": ("mm", 1e3), "N": ("N", 1.0), "rad": ("rad", 1.0)}
+
+
+@dataclass(frozen=True)
+class EventKind:
+    """An event kind (an event's ``kind``, or its part before ``:``) and its magnitude.
+
+    Attributes:
+        kind: e.g. ``"press_onset"``; ``"contact_start"`` for ``contact_start:<class>``.
+        magnitude: what the event's magnitude is (``"travel"``); "" for a kind without one.
+        unit: the magnitude's SI unit, one of :data:`DISPLAY_UNITS` ("" without one).
+    """
+
+    kind: str
+    magnitude: str = ""
+    unit: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.kind or ":" in self.kind:
+            raise ValueError(f"an event kind is a name without ':', got {self.kind!r}")
+        unit_ok = self.unit in DISPLAY_UNITS if self.magnitude else not self.unit
+        if not unit_ok:
+            raise ValueError(
+                f"event kind {self.kind!r}: a magnitude needs a unit of {sorted(DISPLAY_UNITS)}, "
+                f"got magnitude {self.magnitude!r}, unit {self.unit!r}"
+            )
+
+
+def describe(event: Event, kinds: dict[str, EventKind]) -> str:
+    """``"<bodies>: <what> <value> <unit>"`` (``kinds``: name -> :class:`EventKind`), e.g.
+    ``"ur5e/presser/rod / buttons/cap_0: peak force 50.51 N"``; lengths are shown in mm.  An
+    event whose kind has no magnitude (``unstable``) or is not in ``kinds`` gives its bodies."""
+    bodies = " / ".join(event.bodies)
+    found = kinds.get(event.kind.split(":")[0])
+    if found is None or not found.unit:
+        return bodies
+    unit, scale = DISPLAY_UNITS[found.unit]
+    value = f"{found.magnitude} {event.magnitude * scale:.4g} {unit}"
+    return f"{bodies}: {value}" if bodies else value
+
+
+#: The contact events of :class:`ContactMonitor`: ``contact_start:<class>`` (normal force),
+#: ``contact_end:<class>`` (peak normal force of the interval).
+CONTACT_START = EventKind("contact_start", "force", "N")
+CONTACT_END = EventKind("contact_end", "peak force", "N")
+CONTACT_EVENTS = (CONTACT_START, CONTACT_END)
+
+
 @dataclass
 class EventLog:
     """Ordered events of one episode.
 
-    Kinds and magnitudes: ``contact_start:<class>`` / ``contact_end:<class>`` (N, see
-    :class:`ContactMonitor`); ``press_onset`` / ``press_release`` (cap travel, m);
-    ``target_enter`` / ``target_exit`` (tip distance to the target centre, m);
-    ``pen_down`` / ``pen_up`` (nib normal force, N); ``joint_limit`` (joint angle, rad);
-    ``ik_cannot_follow`` (reference tip error, m); ``unstable`` (0).
+    Kinds and magnitudes (each an :class:`EventKind` of the module that logs it):
+    ``contact_start:<class>`` / ``contact_end:<class>`` (N, see :class:`ContactMonitor`);
+    ``press_onset`` / ``press_release`` (cap travel, m; :mod:`envs.skills.press`);
+    ``target_enter`` / ``target_exit`` (tip distance to the target centre, m;
+    :mod:`envs.skills.reach`); ``pen_down`` / ``pen_up`` (nib normal force, N;
+    :mod:`envs.skills.write`); ``joint_limit`` (joint angle, rad) and ``ik_cannot_follow``
+    (reference tip error, m; :mod:`envs.control`); ``unstable`` (0; :mod:`envs.task`).
     """
 
     events: list[Event] = field(default_factory=list)
@@ -231,7 +287,7 @@ class ContactMonitor:
                 self.counts[cls] += 1
                 self.log.add(
                     time,
-                    f"contact_start:{CONTACT_CLASS_NAMES[cls]}",
+                    f"{CONTACT_START.kind}:{CONTACT_CLASS_NAMES[cls]}",
                     (self._body_names[b1], self._body_names[b2]),
                     force,
                 )
@@ -290,7 +346,7 @@ class ContactMonitor:
         peak, last_seen = self._open.pop(key)
         self.log.add(
             last_seen,
-            f"contact_end:{CONTACT_CLASS_NAMES[cls]}",
+            f"{CONTACT_END.kind}:{CONTACT_CLASS_NAMES[cls]}",
             (self._body_names[b1], self._body_names[b2]),
             peak,
         )

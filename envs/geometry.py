@@ -26,6 +26,8 @@ GEOM_TYPE_NAMES = {
     int(mujoco.mjtGeom.mjGEOM_BOX): "box",
     int(mujoco.mjtGeom.mjGEOM_MESH): "mesh",
 }
+#: The geom types a recording draws: the primitive shapes (every type above but "mesh").
+GEOM_KINDS = ("box", "capsule", "cylinder", "sphere", "ellipsoid", "plane")
 
 
 @dataclass(frozen=True)

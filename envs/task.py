@@ -33,8 +33,9 @@ from dm_control.composer.observation import observable
 from dm_env import specs
 
 from envs.config import EpisodeConfig
-from envs.control import ArmBinding, make_controller
+from envs.control import CONTROL_EVENTS, ArmBinding, make_controller
 from envs.events import (
+    CONTACT_EVENTS,
     ROLE_ARM,
     ROLE_PROP,
     ROLE_SUPPORT,
@@ -42,6 +43,7 @@ from envs.events import (
     ROLE_TOOL,
     ROLE_WORKING,
     ContactMonitor,
+    EventKind,
     EventLog,
 )
 from envs.props import Table
@@ -55,6 +57,10 @@ _INSTABILITY_WARNINGS = np.array(
         int(mujoco.mjtWarning.mjWARN_BADQVEL),
     ]
 )
+#: MuJoCo flagged an unstable state (no magnitude).
+UNSTABLE = EventKind("unstable")
+#: The events every task logs, whatever its skill (a skill's own: ``Skill.events``).
+TASK_EVENTS = (*CONTACT_EVENTS, *CONTROL_EVENTS, UNSTABLE)
 _UNSTABLE = "MuJoCo flagged non-finite or huge positions, velocities or accelerations"
 #: The tool-tip positions a pose action may ask for, m (a box around the arm's reach).
 POSE_ACTION_BOUNDS = (np.array([-1.0, -1.0, -0.1]), np.array([1.0, 1.0, 1.2]))
@@ -298,7 +304,7 @@ class RailTask(composer.Task):
             self._warnings_seen = warnings_now
             if self._unstable():
                 state.failure = f"unstable: {_UNSTABLE} at t = {now:.3f} s"
-                state.log.add(now, "unstable")
+                state.log.add(now, UNSTABLE.kind)
                 return
         k = state.steps
         state.steps += 1

@@ -13,11 +13,15 @@ import numpy as np
 from dm_control import composer, mjcf
 from dm_control.composer.observation import observable
 
+from envs.events import EventKind
 from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
 from envs.skills.reach import PLACEMENTS
 from envs.task import RailTask, TaskMonitor
 
 RADIUS = 0.05
+#: The tip entered the marker (its distance to the centre): a kind of this skill's own, with
+#: its unit, so its events' texts show it (``envs.describe_event``).
+HOVER_ENTER = EventKind("hover_enter", "distance", "m")
 
 
 class Marker(composer.Entity):
@@ -77,7 +81,7 @@ class _HoverMonitor(TaskMonitor):
         inside = s.final_distance <= RADIUS
         if inside and not self.inside:
             s.entries += 1
-            self.log.add(time, "hover_enter", ("marker",), s.final_distance)
+            self.log.add(time, HOVER_ENTER.kind, ("marker",), s.final_distance)
         self.inside = inside
 
     def reward(self):
@@ -110,5 +114,6 @@ HOVER = register(
         extra_cells=lambda summary: {"entered": summary.entries > 0},
         extra_columns=("entered",),
         aliases=("hovering",),
+        events=(HOVER_ENTER,),
     )
 )

@@ -35,6 +35,18 @@ def test_every_event_kind_of_the_envs_has_a_unit():
         assert kind in documented
 
 
+@pytest.mark.parametrize("kind", sorted(EVENT_MAGNITUDES))
+def test_envs_describes_every_event_as_event_text_does(kind):
+    """The units moved into envs (envs.describe_event): the same text, byte for byte."""
+    from envs import describe_event
+
+    bodies = (("buttons/cap_0",), ("ur5e/presser/presser", "buttons/cap_0"), ())
+    for k, magnitude in enumerate([0.0, 1e-9, 0.00412, 0.0298, 0.5, 1.25, 3.1, 50.512, 1234.5]):
+        event = Event(0.1 * k, f"{kind}:task" if kind.startswith("contact") else kind,
+                      bodies[k % 3], magnitude)  # fmt: skip
+        assert describe_event(event) == event_text(event)
+
+
 def test_recorded_steps_are_the_first_at_or_after_each_frame_time():
     times = 0.002 * np.arange(1, 1001)  # 2 s of control steps at 500 Hz
     steps = record_steps(times, 30.0)

@@ -127,3 +127,14 @@ def test_a_skill_declares_its_plots_and_report_column_once():
                                      "task_success")  # fmt: skip
     assert isinstance(hover, Skill) and get_skill("hovering") is hover
     assert np.allclose(hover.placements, get_skill("reach").placements)
+
+
+def test_a_skill_declares_its_own_event_kinds_and_their_units():
+    hover = get_skill("hover_skill:HOVER")
+    assert [k.kind for k in hover.events] == ["hover_enter"]
+    event = envs.Event(1.0, "hover_enter", ("marker",), 0.0123)
+    assert envs.describe_event(event) == "marker: distance 12.3 mm"
+    moved = envs.EventKind("press_onset", "travel", "N")  # a built-in kind, another unit
+    with pytest.raises(ValueError, match="event .*press_onset.* is already"):
+        register(dataclasses.replace(hover, name="other", events=(moved,)))
+    assert "other" not in envs.skill_names()

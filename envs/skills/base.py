@@ -18,6 +18,8 @@ import typing
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from envs.events import EventKind
+
 #: The scalar types of a summary field that become a results.csv column.
 _SCALAR_TYPES = (bool, int, float)
 
@@ -102,6 +104,8 @@ class Skill:
         pooled_starts: the per-start grouping fits one model over all start poses (a skill
             whose demonstrations each start at their own point).
         aliases: other names it is found by (the RAIL name, lower case, always is).
+        events: the event kinds its task logs beyond every task's
+            (:data:`envs.task.TASK_EVENTS`), with their magnitudes' units.
     """
 
     name: str
@@ -118,6 +122,7 @@ class Skill:
     trace: str | None = None
     pooled_starts: bool = False
     aliases: tuple[str, ...] = ()
+    events: tuple[EventKind, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.name or self.name != self.name.lower():

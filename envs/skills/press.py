@@ -17,10 +17,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from dm_control.composer.observation import observable
 
-from envs.events import HysteresisDetector
+from envs.events import EventKind, HysteresisDetector
 from envs.props import ButtonPanel, ButtonParams
 from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
 from envs.task import RailTask, TaskMonitor
+
+#: A cap's travel rose to the press threshold / fell below the release threshold (the travel).
+PRESS_ONSET = EventKind("press_onset", "travel", "m")
+PRESS_RELEASE = EventKind("press_release", "travel", "m")
 
 #: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
 PLACEMENTS = (
@@ -127,10 +131,10 @@ class _PressMonitor(TaskMonitor):
             edge = self.detectors[i].update(value)
             if edge > 0:
                 self.scores[i].onset_times.append(time)
-                self.log.add(time, "press_onset", (self.names[i],), value)
+                self.log.add(time, PRESS_ONSET.kind, (self.names[i],), value)
             elif edge < 0:
                 self.scores[i].release_times.append(time)
-                self.log.add(time, "press_release", (self.names[i],), value)
+                self.log.add(time, PRESS_RELEASE.kind, (self.names[i],), value)
 
     def reward(self):
         in_order, last = 0, -np.inf
@@ -203,4 +207,5 @@ PRESS = Skill(
     },
     extra_cells=_extra_cells,
     extra_columns=("cap_0_presses", "cap_1_presses", "first_onset"),
+    events=(PRESS_ONSET, PRESS_RELEASE),
 )

@@ -15,9 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 from dm_control.composer.observation import observable
 
+from envs.events import EventKind
 from envs.props import TargetRegion
 from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
 from envs.task import RailTask, TaskMonitor
+
+#: The tip entered / left the target region (its distance to the target's centre).
+TARGET_ENTER = EventKind("target_enter", "distance", "m")
+TARGET_EXIT = EventKind("target_exit", "distance", "m")
 
 #: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
 PLACEMENTS = (
@@ -89,7 +94,8 @@ class _ReachMonitor(TaskMonitor):
         if inside:
             s.time_within += self.dt
         if inside != self.inside:
-            self.log.add(time, "target_enter" if inside else "target_exit", ("target",), dist)
+            kind = TARGET_ENTER.kind if inside else TARGET_EXIT.kind
+            self.log.add(time, kind, ("target",), dist)
             self.inside = inside
 
     def reward(self):
@@ -123,4 +129,5 @@ REACH = Skill(
         "the smallest tool tip - target centre distance",
     ),
     recorded={"target_distance": RecordedSignal("target_distance_m")},
+    events=(TARGET_ENTER, TARGET_EXIT),
 )

@@ -17,9 +17,14 @@ import mujoco
 import numpy as np
 from dm_control.composer.observation import observable
 
+from envs.events import EventKind
 from envs.props import Whiteboard
 from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
 from envs.task import RailTask, TaskMonitor
+
+#: The nib touched / left the board (the nib's normal force on it; 0 when it leaves).
+PEN_DOWN = EventKind("pen_down", "force", "N")
+PEN_UP = EventKind("pen_up", "force", "N")
 
 #: The RAIL object pose (position m, quaternion xyzw) of the one placement.
 PLACEMENTS = ((0.43, -0.555, -0.022, 0.0, 0.0, 0.0, 1.0),)
@@ -110,7 +115,8 @@ class _WriteMonitor(TaskMonitor):
         self._compression[k] = self.data.qpos[self.pen_adr]
         if on_board != self.on:
             self.on = on_board
-            self.log.add(time, "pen_down" if self.on else "pen_up", ("pen", "board"), force)
+            kind = PEN_DOWN.kind if self.on else PEN_UP.kind
+            self.log.add(time, kind, ("pen", "board"), force)
 
     def reward(self):
         return float(self.on)
@@ -135,8 +141,7 @@ WRITE = Skill(
     data="WRITING",
     placements=PLACEMENTS,
     success_text=lambda: (
-        "the pen's nib touches the board during at least "
-        f"{MIN_PEN_ON_FRACTION:.0%} of the motion"
+        f"the pen's nib touches the board during at least {MIN_PEN_ON_FRACTION:.0%} of the motion"
     ),
     signal=SignalPlot(
         "pen_compression", "pen compression (mm)", 1e3, "Pen spring compression, per episode"
@@ -153,4 +158,5 @@ WRITE = Skill(
     extra_columns=("ink_points",),
     trace="trace",
     pooled_starts=True,
+    events=(PEN_DOWN, PEN_UP),
 )

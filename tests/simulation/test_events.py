@@ -16,8 +16,11 @@ from envs.events import (
     ROLE_TOOL,
     ROLE_WORKING,
     ContactMonitor,
+    Event,
+    EventKind,
     EventLog,
     HysteresisDetector,
+    describe,
 )
 
 BALL_ON_FLOOR = """
@@ -120,3 +123,51 @@ def test_contact_monitor_forces_are_the_normal_forces_of_mj_contact_force(cone, 
         else:
             assert monitor.task_position(0) is None
     assert rowless > 0
+
+
+#: The text of every event kind of the built-in scenes, as recordings show it (byte for byte
+#: the texts of experiments.episodes.event_text before the units moved into envs).
+EVENT_TEXTS = [
+    (Event(1.0, "contact_end:task", ("ur5e/presser/presser", "buttons/cap_0"), 50.512),
+     "ur5e/presser/presser / buttons/cap_0: peak force 50.51 N"),
+    (Event(1.0, "contact_start:table", ("ur5e/wrist_3_link", "table"), 3.0),
+     "ur5e/wrist_3_link / table: force 3 N"),
+    (Event(1.0, "press_onset", ("buttons/cap_1",), 0.00412), "buttons/cap_1: travel 4.12 mm"),
+    (Event(1.0, "press_release", ("buttons/cap_0",), 0.0014819), "buttons/cap_0: travel 1.482 mm"),
+    (Event(1.0, "target_enter", ("target",), 0.0298), "target: distance 29.8 mm"),
+    (Event(1.0, "target_exit", ("target",), 0.030001), "target: distance 30 mm"),
+    (Event(1.0, "pen_down", ("pen", "board"), 1.25), "pen / board: force 1.25 N"),
+    (Event(1.0, "pen_up", ("pen", "board"), 0.0), "pen / board: force 0 N"),
+    (Event(1.0, "joint_limit", ("elbow",), 3.1), "elbow: angle 3.1 rad"),
+    (Event(1.0, "ik_cannot_follow", (), 0.0213), "reference tip error 21.3 mm"),
+    (Event(1.0, "unstable"), ""),
+    (Event(1.0, "no_such_kind", ("a", "b"), 2.0), "a / b"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("event", "text"), EVENT_TEXTS)
+def test_an_event_text_says_what_the_number_is_with_its_unit(event, text):
+    from envs import describe_event
+
+    assert describe_event(event) == text
+
+
+def test_every_kind_the_scenes_log_declares_its_unit():
+    from envs.skills import event_kinds
+
+    kinds = event_kinds()
+    assert {e.kind.split(":")[0] for e, _ in EVENT_TEXTS[:-1]} <= set(kinds)
+    assert kinds["press_onset"] == EventKind("press_onset", "travel", "m")
+    assert describe(Event(0.0, "x", ("b",), 0.5), {"x": EventKind("x", "angle", "rad")}) == (
+        "b: angle 0.5 rad"
+    )
+
+
+@pytest.mark.parametrize(
+    ("magnitude", "unit"), [("force", ""), ("", "N"), ("length", "cm")]
+)
+def test_an_event_kind_with_a_magnitude_has_an_si_unit(magnitude, unit):
+    with pytest.raises(ValueError, match="needs a unit"):
+        EventKind("x", magnitude, unit)
+    with pytest.raises(ValueError, match="without ':'"):
+        EventKind("x:y")
