@@ -55,8 +55,8 @@ def make(
     Args:
         skill: a registered skill (``"press"``, ``"push"``, ``"reach"``, ``"write"``, a RAIL
             name, or ``package.module:NAME``).
-        placement: the RAIL configuration whose object pose builds the scene (0 or 1; write
-            has only 0).  Ignored when ``obj_pose`` is given.
+        placement: the index of the skill's placement (``Skill.placements``) whose object
+            pose builds the scene (0 or 1; write has only 0).  Ignored when ``obj_pose`` is given.
         obj_pose: the object pose (7,): position m, quaternion xyzw.
         seed: the environment's random state (the start perturbation ``joint_noise``).
         control: ``"pose"`` or ``"joint"`` actions.

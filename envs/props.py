@@ -2,12 +2,12 @@
 
 Every prop is built from a RAIL object pose ``obj`` = (x, y, z, qx, qy, qz, qw) in the
 robot base frame (m; unit quaternion x, y, z, w).  Objects stand on the table, so only
-the yaw of ``obj`` is used (the recorded tilts, 2..8 deg, differ between the two task
-configurations while the demonstrations relative to the pose do not: marker noise);
+the yaw of ``obj`` is used (the recorded tilts, 2..8 deg, differ between the two
+placements while the demonstrations relative to the pose do not: marker noise);
 positions below are given in the object's yaw frame ("local", origin at the pose).
 
-Design log (measured over RAIL users 1..8, both task configurations)
---------------------------------------------------------------------
+Design log (measured over RAIL users 1..8, both placements)
+-----------------------------------------------------------
 Table
     Top at z = TABLE_TOP_Z = -0.032 m: the lowest demonstrated points are at -0.023 m
     (WRITING, on a 10 mm board whose top is at the board pose height -0.022 m) and the
@@ -226,42 +226,44 @@ class ButtonPanel(composer.Entity):
         )
         self.caps, self.slides, self.cap_bodies = [], [], []
         for i, offset in enumerate(offsets):
-            cap = panel.add(
-                "body",
-                name=f"cap_{i}",
-                pos=[*(offset - centre_local), top - TABLE_TOP_Z - p.cap_height / 2],
-            )
-            self.slides.append(
-                cap.add(
-                    "joint",
-                    name=f"slide_{i}",
-                    type="slide",
-                    axis=[0, 0, -1],
-                    range=[0, p.travel],
-                    stiffness=p.stiffness,
-                    springref=-p.preload / p.stiffness,
-                    damping=p.damping,
-                    armature=0.001,
-                    # A stiff stop: with the default limit softness the preload would
-                    # hold the cap 1.4 mm above its rest position (0.15 mm with this).
-                    solreflimit=[0.004, 1.0],
-                )
-            )
-            self.caps.append(
-                cap.add(
-                    "geom",
-                    name=f"cap_{i}",
-                    type="cylinder",
-                    size=[p.cap_radius, p.cap_height / 2],
-                    mass=p.cap_mass,
-                    rgba=[0.85, 0.1, 0.1, 1] if i == 0 else [0.1, 0.6, 0.15, 1],
-                    friction=[0.6, 0.005, 0.0001],
-                )
-            )
-            self.cap_bodies.append(cap)
-            # The caps sink into the housing by design.
-            root.contact.add("exclude", body1=panel, body2=cap)
+            self._add_cap(panel, i, offset - centre_local, top - TABLE_TOP_Z)
         self.cap_tops = np.array([[*local_to_world(obj, o), top] for o in offsets])
+
+    def _add_cap(self, panel, i: int, offset: np.ndarray, top: float) -> None:
+        """Cap ``i`` on its slide, ``offset`` (2,) m from the panel's centre, its top ``top``
+        m above the panel's origin (the table top)."""
+        p = self.params
+        cap = panel.add("body", name=f"cap_{i}", pos=[*offset, top - p.cap_height / 2])
+        self.slides.append(
+            cap.add(
+                "joint",
+                name=f"slide_{i}",
+                type="slide",
+                axis=[0, 0, -1],
+                range=[0, p.travel],
+                stiffness=p.stiffness,
+                springref=-p.preload / p.stiffness,
+                damping=p.damping,
+                armature=0.001,
+                # A stiff stop: with the default limit softness the preload would
+                # hold the cap 1.4 mm above its rest position (0.15 mm with this).
+                solreflimit=[0.004, 1.0],
+            )
+        )
+        self.caps.append(
+            cap.add(
+                "geom",
+                name=f"cap_{i}",
+                type="cylinder",
+                size=[p.cap_radius, p.cap_height / 2],
+                mass=p.cap_mass,
+                rgba=[0.85, 0.1, 0.1, 1] if i == 0 else [0.1, 0.6, 0.15, 1],
+                friction=[0.6, 0.005, 0.0001],
+            )
+        )
+        self.cap_bodies.append(cap)
+        # The caps sink into the housing by design.
+        self._mjcf_root.contact.add("exclude", body1=panel, body2=cap)
 
     @property
     def mjcf_model(self) -> mjcf.RootElement:

@@ -51,8 +51,6 @@ LINK_NAMES: tuple[str, ...] = (
     "wrist_2_link",
     "wrist_3_link",
 )
-#: Joint torque limits (N m).
-TORQUE_LIMITS = np.array([150.0, 150.0, 150.0, 28.0, 28.0, 28.0])
 #: Joint velocity limits used by the IK (rad/s); UR5e: pi rad/s on all joints.
 VELOCITY_LIMITS = np.full(6, np.pi)
 

@@ -285,7 +285,7 @@ class TrackerQP:
         data: its data, holding the kinematics of the current configuration
             (``mj_kinematics`` and ``mj_comPos``, as ``mink.Configuration.update`` leaves it).
         site_id: the tool tip site.
-        config: the costs, damping and limits.
+        settings: the costs, damping and limits.
         clearance_pairs: (geom, geom) ids of sphere-plane pairs, in the order of their rows;
             all with the same plane, whose normal is +z.
     """
@@ -295,7 +295,7 @@ class TrackerQP:
         model: mujoco.MjModel,
         data: mujoco.MjData,
         site_id: int,
-        config: TrackerConfig,
+        settings: TrackerConfig,
         clearance_pairs: list[tuple[int, int]],
     ) -> None:
         nv = model.nv
@@ -307,16 +307,20 @@ class TrackerQP:
         # Views into data (its arrays stay in place for its lifetime).
         self._qpos = data.qpos
         self._site_xpos, self._site_xmat = data.site_xpos[site_id], data.site_xmat[site_id]
+        self._init_objective(nv, settings)
+        self._init_limits(model, settings, len(clearance_pairs))
+        self._init_clearance(model, data, settings, clearance_pairs)
 
-        # Objective.  The buffers hold -e (its signs cancel in P and in |e_f|^2), so that
-        # ``q = (-e) W`` needs no negation.
+    def _init_objective(self, nv: int, settings: TrackerConfig) -> None:
+        """The objective's buffers.  They hold -e (its signs cancel in P and in |e_f|^2), so
+        that ``q = (-e) W`` needs no negation."""
         cost = np.zeros(6)  # as FrameTask.set_position_cost and set_orientation_cost
-        cost[:3] = config.position_cost
-        cost[3:] = config.orientation_cost
+        cost[:3] = settings.position_cost
+        cost[3:] = settings.orientation_cost
         self._cost = cost
         self._minus_cost = -cost[:, None]
-        self._posture_cost = np.full(nv, float(config.posture_cost))
-        self._lm_damping = config.lm_damping
+        self._posture_cost = np.full(nv, float(settings.posture_cost))
+        self._lm_damping = settings.lm_damping
         self._jac = np.empty((6, nv))  # world-aligned, from mj_jacSite
         self._jacp, self._jacr = self._jac[:3], self._jac[3:]
         self._jac_tip = np.empty((6, nv))  # in the tip frame
@@ -330,8 +334,10 @@ class TrackerQP:
         self._P_diagonal = self.P.reshape(-1)[:: nv + 1]
         self.q = np.empty(nv)
 
-        # Joint limits: mink's ConfigurationLimit rows, then VelocityLimit's.
-        n_pairs = len(clearance_pairs)
+    def _init_limits(self, model: mujoco.MjModel, settings: TrackerConfig, n_pairs: int) -> None:
+        """The constraint buffers, for the joint limits (mink's ConfigurationLimit rows, then
+        VelocityLimit's) and ``n_pairs`` clearance rows."""
+        nv = model.nv
         self._limit_rows = 4 * nv
         self.G = np.zeros((4 * nv + n_pairs, nv))
         self.h = np.empty(4 * nv + n_pairs)
@@ -342,10 +348,17 @@ class TrackerQP:
         self._range = np.vstack([model.jnt_range[:, 1], -model.jnt_range[:, 0]])
         self._signs = np.array([[1.0], [-1.0]])
         self._h_velocity = self.h[2 * nv : 4 * nv]
-        self._velocity = np.tile(np.asarray(config.velocity_limits, dtype=float), 2)
+        self._velocity = np.tile(np.asarray(settings.velocity_limits, dtype=float), 2)
         self._dt = None  # of the velocity rows
 
-        # Table clearance.
+    def _init_clearance(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        settings: TrackerConfig,
+        clearance_pairs: list[tuple[int, int]],
+    ) -> None:
+        """The table clearance: the spheres of the sphere-plane pairs and their thresholds."""
         is_plane = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
         planes = {g for pair in clearance_pairs for g in pair if is_plane[g]}
         if len(planes) != 1:
@@ -360,16 +373,16 @@ class TrackerQP:
         self._pair = {g: i for i, g in enumerate(self._ids)}  # geom id -> pair index
         self._radius = model.geom_size[spheres, 0].tolist()
         self._table_z = float(data.geom_xpos[plane, 2])  # a world body geom: constant
-        self._detection = config.clearance_detection
-        self._minimum = config.clearance
-        self._clearance_gain = config.clearance_gain
+        self._detection = settings.clearance_detection
+        self._minimum = settings.clearance
+        self._clearance_gain = settings.clearance_gain
         # Per geom (ngeom,), m: the height under which a clearance sphere's centre may be
         # within the detection distance (1 nm beyond rounding; -inf for the other geoms).
         self._geom_z = data.geom_xpos[:, 2]
         self._z_near = np.full(model.ngeom, -np.inf)
         self._z_near[spheres] = self._table_z + np.array(self._radius) + self._detection + 1e-9
         self._near = np.empty(model.ngeom, dtype=bool)
-        self._jacp_sphere = np.empty((3, nv))
+        self._jacp_sphere = np.empty((3, model.nv))
 
     def assemble(
         self, target: np.ndarray, posture: np.ndarray, dt: float
@@ -464,11 +477,11 @@ class Tracker:
 
     Args:
         tool_kind: the tool on the flange.
-        config: parameters.
+        settings: the costs, damping, limits and the start's tolerances.
     """
 
-    def __init__(self, tool_kind: str, config: TrackerConfig | None = None) -> None:
-        self.config = cfg = config or TrackerConfig()
+    def __init__(self, tool_kind: str, settings: TrackerConfig | None = None) -> None:
+        self.settings = cfg = settings or TrackerConfig()
         self.ik = build_ik_model(tool_kind)
         model = self.ik.model
         names = [model.joint(i).name for i in range(model.njnt)]
@@ -583,7 +596,7 @@ class Tracker:
         Sets the reference configuration and the posture target to the result, so
         tracking can start from it.  See the module docstring for the acceptance tests.
         """
-        cfg = self.config
+        cfg = self.settings
         posture = start_posture(position)
         self.configuration.update(posture)
         self.posture_task.set_target(posture)

@@ -89,8 +89,8 @@ class Skill:
             is the skill's tool.
         summary: the summary dataclass the task's monitor returns (it has ``success``).
         data: the RAIL demonstrations it learns from (``"PRESSING"``...).
-        placements: the object pose (7,) (position m, quaternion xyzw) of each placement
-            (RAIL configuration) of the scene, for :func:`envs.make`.
+        placements: the object pose (7,) (position m, quaternion xyzw) of each placement of
+            the scene (what the RAIL papers call a task configuration), for :func:`envs.make`.
         success_text: what the task's success means, with the scene's own thresholds (a
             function: the thresholds are read when asked).
         signal: what its report plots per episode.

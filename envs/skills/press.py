@@ -26,7 +26,7 @@ from envs.task import RailTask, TaskMonitor
 PRESS_ONSET = EventKind("press_onset", "travel", "m")
 PRESS_RELEASE = EventKind("press_release", "travel", "m")
 
-#: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
+#: The RAIL object pose (position m, quaternion xyzw) of each placement.
 PLACEMENTS = (
     (0.799, -0.282, 0.056, 0.018, -0.013, -0.663, 0.748),
     (0.727, -0.27, 0.057, 0.052, -0.02, 0.997, -0.053),

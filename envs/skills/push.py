@@ -24,7 +24,7 @@ from envs.props import Block, BlockParams
 from envs.skills.base import ReportColumn, SignalPlot, Skill
 from envs.task import RailTask, TaskMonitor
 
-#: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
+#: The RAIL object pose (position m, quaternion xyzw) of each placement.
 PLACEMENTS = (
     (0.846, 0.064, 0.078, -0.0500, -0.0450, 0.8702, -0.4881),
     (0.814, 0.393, 0.075, 0.0020, 0.0490, -0.2039, 0.9778),

@@ -24,7 +24,7 @@ from envs.task import RailTask, TaskMonitor
 TARGET_ENTER = EventKind("target_enter", "distance", "m")
 TARGET_EXIT = EventKind("target_exit", "distance", "m")
 
-#: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
+#: The RAIL object pose (position m, quaternion xyzw) of each placement.
 PLACEMENTS = (
     (0.697, -0.032, 0.018, -0.0300, 0.0110, -0.6730, 0.7390),
     (0.619, 0.453, 0.020, -0.0250, -0.0120, -0.6746, 0.7376),

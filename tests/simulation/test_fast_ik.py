@@ -113,5 +113,5 @@ def test_a_tracked_path_is_minks(tool):
         for t in (tracker, reference):
             t.step(position, quat, dt=0.008)
         np.testing.assert_array_equal(tracker.q, reference.q, err_msg=f"step {k}")
-        held += lowest_clearance(tracker) < tracker.config.clearance + 2e-3
+        held += lowest_clearance(tracker) < tracker.settings.clearance + 2e-3
     assert held > 100

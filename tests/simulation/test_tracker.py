@@ -80,7 +80,7 @@ def test_table_clearance_keeps_the_arm_and_tool_off_the_table(tool):
     model, data = tracker.ik.model, tracker.configuration.data
     ids = [model.geom(name).id for name in tracker.ik.clearance_geoms]
     lowest = data.geom_xpos[ids, 2] - model.geom_size[ids, 0] - TABLE_TOP_Z
-    assert lowest.min() == pytest.approx(tracker.config.clearance, abs=5e-4)
+    assert lowest.min() == pytest.approx(tracker.settings.clearance, abs=5e-4)
     assert tracker.errors()[0] > 0.2  # the IK gave up the target, not the clearance
 
 
