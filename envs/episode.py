@@ -311,7 +311,7 @@ def run_episode(
 #: Composing a scene and compiling it and its tracker's IK model costs about 0.1 s, a
 #: quarter of a press episode; a scene is reused whole, as the task's ``initialize_episode``
 #: and the start IK reset every state an episode has (checked bit for bit against fresh
-#: scenes by tests/simulation/test_episode.py).
+#: scenes by tests/test_envs/test_episode.py).
 _SCENES: OrderedDict[tuple, RailTask] = OrderedDict()
 #: How many scenes are kept (a RAIL run uses one per skill and placement).
 SCENE_CACHE_SIZE = 8

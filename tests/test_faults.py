@@ -477,16 +477,7 @@ def test_a_path_the_arm_cannot_follow_is_invalid_and_not_a_success():
     assert not result.success
 
 
-def test_validity_names_every_reason():
-    from envs.episode import EpisodeConfig, EpisodeResult, validity
-
-    ok = EpisodeResult(skill="reach", mode="dynamic", tracking_max=0.002)
-    assert validity(ok, EpisodeConfig()) == ""
-    bad = EpisodeResult(skill="reach", mode="dynamic", ik_failures=3, joint_limit_hits=1,
-                        physics_warnings=2, tracking_max=0.04)  # fmt: skip
-    reason = validity(bad, EpisodeConfig())
-    for words in ("3 IK failures", "1 joint-limit hits", "2 MuJoCo warnings", "40.0 mm > 30 mm"):
-        assert words in reason
+# The reasons envs.episode.validity names: tests/test_envs/test_episode.py.
 
 
 # ------------------------------------------------------------------------------------------

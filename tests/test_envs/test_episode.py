@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from envs import episode
-from envs.episode import EpisodeConfig, run_episode, run_task
+from envs.episode import EpisodeConfig, EpisodeResult, run_episode, run_task, validity
 from envs.props import ButtonParams
 from envs.skills import make_task
 from envs.skills.press import PressTask
@@ -305,3 +305,13 @@ def test_a_reused_scene_gives_a_fresh_scenes_result_bit_for_bit(demo):
     assert unreachable.reason.startswith(("start:", "ik:"))
     assert len(episode._SCENES) == 1  # all of them in the one scene
     assert _fingerprint(run(press)) == fresh
+
+
+def test_validity_names_every_reason():
+    ok = EpisodeResult(skill="reach", mode="dynamic", tracking_max=0.002)
+    assert validity(ok, EpisodeConfig()) == ""
+    bad = EpisodeResult(skill="reach", mode="dynamic", ik_failures=3, joint_limit_hits=1,
+                        physics_warnings=2, tracking_max=0.04)  # fmt: skip
+    reason = validity(bad, EpisodeConfig())
+    for words in ("3 IK failures", "1 joint-limit hits", "2 MuJoCo warnings", "40.0 mm > 30 mm"):
+        assert words in reason

@@ -1,4 +1,4 @@
-"""Shared helpers of the simulation tests: headless MuJoCo and a tiny RAIL reader.
+"""Shared helpers of the tests of envs: headless MuJoCo and a tiny RAIL reader.
 
 RAIL data is read from ``$MCELMAP_RAIL_DIR``, default ``<repo>/../shared/data/rail``.
 """
