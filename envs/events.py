@@ -279,6 +279,11 @@ class ContactMonitor:
                 task.append((i, target, force))
         self._task, self.task_force_by_body, self.task_force_by_geom = task, by_body, by_geom
         self.task_force = task_force
+        self._touch(time, touching)
+
+    def _touch(self, time: float, touching: dict[tuple[int, int, int], float]) -> None:
+        """Open or extend the interval of every pair in ``touching`` (interval key -> the
+        pair's normal force this step, N), then end those apart for longer than the gap."""
         open_, class_peak = self._open, self._class_peak
         for key, force in touching.items():
             interval = open_.get(key)
