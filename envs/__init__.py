@@ -86,8 +86,9 @@ Task summaries (:mod:`envs.skills`), each with ``success``:
     (:mod:`envs.render`).
 ``make_task(skill, obj_pose, config=None, control="pose") / compile_task(task) -> (MjModel,
 MjData)``
-    The scenes themselves (:mod:`envs.task`, entities in :mod:`envs.props`,
-    :mod:`envs.robot`, :mod:`envs.tools`), compiled with the arm at home.
+    The scenes themselves (``make_task``: :mod:`envs.skills`, the skill's task; the base task
+    :mod:`envs.task`, entities in :mod:`envs.props`, :mod:`envs.robot`, :mod:`envs.tools`),
+    compiled with the arm at home.
 
 Modules: :mod:`envs.robot` (UR5e entity, DH kinematics), :mod:`envs.tools` (presser,
 pen), :mod:`envs.props` (table, button panel, block, target, whiteboard; the design log
