@@ -1,7 +1,7 @@
 """Run one episode: a path, a skill and an object pose in, an :class:`EpisodeResult` out.
 
 The path is followed by an agent, :class:`PathFollower`, acting in the skill's task
-(:class:`envs.tasks.RailTask`) through the task's own hooks, the same ones a
+(:class:`envs.task.RailTask`) through the task's own hooks, the same ones a
 ``composer.Environment`` (:func:`envs.make`) calls; this module steps them on its own time
 grid so that the last control period can be shorter and nothing is computed that the
 result does not use.  Steps of :func:`run_task`:
@@ -47,12 +47,12 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from envs.config import EpisodeConfig
+from envs.config import MODES, EpisodeConfig
 from envs.events import Event
 from envs.geometry import XYZW, GeomDescription, scene_geometry
 from envs.props import check_pose
-from envs.skill import canonical_skill
-from envs.tasks import RailTask, make_task
+from envs.skills import canonical_skill, make_task
+from envs.task import RailTask
 from envs.tracker import StartResult
 from envs.trajectory import Trajectory, node_times, time_parametrize
 
@@ -60,7 +60,6 @@ logger = logging.getLogger(__name__)
 
 #: Tool-down orientation of the tip frame (xyzw): flange z along world -z, x along world x.
 TOOL_DOWN_XYZW = np.array([1.0, 0.0, 0.0, 0.0])
-MODES = ("dynamic", "kinematic")
 
 #: Called after every control step with (time s, model, data).
 StepCallback = Callable[[float, mujoco.MjModel, mujoco.MjData], None]
@@ -81,7 +80,7 @@ class TimeSeries:
             targets (S,), N.
         task: the task's series, e.g. ``button_travel`` (S, n_caps) m, ``block_pos``
             (S, 3) m, ``pen_force`` (S,) N (documented on each task class of
-            :mod:`envs.tasks`).
+            :mod:`envs.skills`).
         body_names: MuJoCo body names (nbody,), the index of ``body_pos``/``body_quat``.
         body_pos: world positions of all bodies (S, nbody, 3), m.
         body_quat: world orientations of all bodies (S, nbody, 4), xyzw.
@@ -136,7 +135,7 @@ class EpisodeResult:
             episode that never started (``reason`` says why). invalid_reason: why an episode
             that ran is not valid ('' otherwise).
         completed: the trajectory ran to its end.
-        task: the task summary (:class:`envs.tasks.PressSummary`, ``PushSummary``,
+        task: the task summary (:class:`envs.skills.press.PressSummary`, ``PushSummary``,
             ``ReachSummary`` or ``WriteSummary``), None if the episode never started.
         events: the event log, in time order (:class:`envs.events.Event`).
         tracking_rms, tracking_max: actual tool tip vs target over the tracked steps, m.
@@ -271,7 +270,7 @@ def run_episode(
 
     Args:
         skill: a registered skill ("press", "push", "reach", "write", the RAIL names, or
-            ``package.module:NAME``; see :func:`envs.skill.get_skill`).
+            ``package.module:NAME``; see :func:`envs.skills.get_skill`).
         path: tool-tip path (M, 3), m, robot base frame (= world frame).
         obj_pose: the object pose (7,): position m + quaternion xyzw (RAIL ``obj``;
             its (N, 7) form is accepted).
@@ -312,7 +311,7 @@ def run_episode(
 #: Composing a scene and compiling it and its tracker's IK model costs about 0.1 s, a
 #: quarter of a press episode; a scene is reused whole, as the task's ``initialize_episode``
 #: and the start IK reset every state an episode has (checked bit for bit against fresh
-#: scenes by tests/simulation/test_episode.py).
+#: scenes by tests/test_envs/test_episode.py).
 _SCENES: OrderedDict[tuple, RailTask] = OrderedDict()
 #: How many scenes are kept (a RAIL run uses one per skill and placement).
 SCENE_CACHE_SIZE = 8

@@ -17,12 +17,16 @@ from dataclasses import dataclass, field
 import numpy as np
 from dm_control.composer.observation import observable
 
-from envs.events import HysteresisDetector
+from envs.events import EventKind, HysteresisDetector
 from envs.props import ButtonPanel, ButtonParams
-from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
-from envs.tasks import RailTask, TaskMonitor
+from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
+from envs.task import RailTask, TaskMonitor
 
-#: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
+#: A cap's travel rose to the press threshold / fell below the release threshold (the travel).
+PRESS_ONSET = EventKind("press_onset", "travel", "m")
+PRESS_RELEASE = EventKind("press_release", "travel", "m")
+
+#: The RAIL object pose (position m, quaternion xyzw) of each placement.
 PLACEMENTS = (
     (0.799, -0.282, 0.056, 0.018, -0.013, -0.663, 0.748),
     (0.727, -0.27, 0.057, 0.052, -0.02, 0.997, -0.053),
@@ -127,10 +131,10 @@ class _PressMonitor(TaskMonitor):
             edge = self.detectors[i].update(value)
             if edge > 0:
                 self.scores[i].onset_times.append(time)
-                self.log.add(time, "press_onset", (self.names[i],), value)
+                self.log.add(time, PRESS_ONSET.kind, (self.names[i],), value)
             elif edge < 0:
                 self.scores[i].release_times.append(time)
-                self.log.add(time, "press_release", (self.names[i],), value)
+                self.log.add(time, PRESS_RELEASE.kind, (self.names[i],), value)
 
     def reward(self):
         in_order, last = 0, -np.inf
@@ -175,34 +179,33 @@ def _success_text() -> str:
             "press of each in the demonstrated (panel) order")  # fmt: skip
 
 
-PRESS = register(
-    Skill(
-        name="press",
-        task=PressTask,
-        summary=PressSummary,
-        data="PRESSING",
-        placements=PLACEMENTS,
-        success_text=_success_text,
-        signal=SignalPlot(
-            "button_travel",
-            "cap travel (mm)",
-            1e3,
-            "Cap travel per episode (one colour per episode): first cap solid, second dashed; "
-            "dotted: the press threshold",
-            threshold=ButtonParams().press_threshold,
-        ),  # fmt: skip
-        report_column=ReportColumn(
-            "presses (mean)",
-            "n_presses",
-            1.0,
-            2,
-            "press onsets per episode over both caps (a count)",
-        ),
-        recorded={
-            "button_travel": RecordedSignal("button_travel_m", "cap"),
-            "button_force": RecordedSignal("contact_force_n", "cap"),
-        },
-        extra_cells=_extra_cells,
-        extra_columns=("cap_0_presses", "cap_1_presses", "first_onset"),
-    )
+PRESS = Skill(
+    name="press",
+    task=PressTask,
+    summary=PressSummary,
+    data="PRESSING",
+    placements=PLACEMENTS,
+    success_text=_success_text,
+    signal=SignalPlot(
+        "button_travel",
+        "cap travel (mm)",
+        1e3,
+        "Cap travel per episode (one colour per episode): first cap solid, second dashed; "
+        "dotted: the press threshold",
+        threshold=ButtonParams().press_threshold,
+    ),  # fmt: skip
+    report_column=ReportColumn(
+        "presses (mean)",
+        "n_presses",
+        1.0,
+        2,
+        "press onsets per episode over both caps (a count)",
+    ),
+    recorded={
+        "button_travel": RecordedSignal("button_travel_m", "cap"),
+        "button_force": RecordedSignal("contact_force_n", "cap"),
+    },
+    extra_cells=_extra_cells,
+    extra_columns=("cap_0_presses", "cap_1_presses", "first_onset"),
+    events=(PRESS_ONSET, PRESS_RELEASE),
 )

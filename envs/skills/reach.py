@@ -15,11 +15,16 @@ from dataclasses import dataclass
 import numpy as np
 from dm_control.composer.observation import observable
 
+from envs.events import EventKind
 from envs.props import TargetRegion
-from envs.skill import RecordedSignal, ReportColumn, SignalPlot, Skill, register
-from envs.tasks import RailTask, TaskMonitor
+from envs.skills.base import RecordedSignal, ReportColumn, SignalPlot, Skill
+from envs.task import RailTask, TaskMonitor
 
-#: The RAIL object pose (position m, quaternion xyzw) of each placement (configuration).
+#: The tip entered / left the target region (its distance to the target's centre).
+TARGET_ENTER = EventKind("target_enter", "distance", "m")
+TARGET_EXIT = EventKind("target_exit", "distance", "m")
+
+#: The RAIL object pose (position m, quaternion xyzw) of each placement.
 PLACEMENTS = (
     (0.697, -0.032, 0.018, -0.0300, 0.0110, -0.6730, 0.7390),
     (0.619, 0.453, 0.020, -0.0250, -0.0120, -0.6746, 0.7376),
@@ -89,7 +94,8 @@ class _ReachMonitor(TaskMonitor):
         if inside:
             s.time_within += self.dt
         if inside != self.inside:
-            self.log.add(time, "target_enter" if inside else "target_exit", ("target",), dist)
+            kind = TARGET_ENTER.kind if inside else TARGET_EXIT.kind
+            self.log.add(time, kind, ("target",), dist)
             self.inside = inside
 
     def reward(self):
@@ -100,29 +106,28 @@ class _ReachMonitor(TaskMonitor):
         return self.summary_
 
 
-REACH = register(
-    Skill(
-        name="reach",
-        task=ReachTask,
-        summary=ReachSummary,
-        data="REACHING",
-        placements=PLACEMENTS,
-        success_text=lambda: (
-            f"the tool tip comes within {TARGET_RADIUS * 1e3:g} mm of the target's centre"
-        ),
-        signal=SignalPlot(
-            "target_distance",
-            "distance to target (mm)",
-            1e3,
-            "Tool-tip distance to the target centre, per episode",
-        ),
-        report_column=ReportColumn(
-            "closest approach (mm)",
-            "closest_approach",
-            1e3,
-            1,
-            "the smallest tool tip - target centre distance",
-        ),
-        recorded={"target_distance": RecordedSignal("target_distance_m")},
-    )
+REACH = Skill(
+    name="reach",
+    task=ReachTask,
+    summary=ReachSummary,
+    data="REACHING",
+    placements=PLACEMENTS,
+    success_text=lambda: (
+        f"the tool tip comes within {TARGET_RADIUS * 1e3:g} mm of the target's centre"
+    ),
+    signal=SignalPlot(
+        "target_distance",
+        "distance to target (mm)",
+        1e3,
+        "Tool-tip distance to the target centre, per episode",
+    ),
+    report_column=ReportColumn(
+        "closest approach (mm)",
+        "closest_approach",
+        1e3,
+        1,
+        "the smallest tool tip - target centre distance",
+    ),
+    recorded={"target_distance": RecordedSignal("target_distance_m")},
+    events=(TARGET_ENTER, TARGET_EXIT),
 )
