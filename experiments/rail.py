@@ -40,7 +40,7 @@ import logging
 import os
 from pathlib import Path
 
-from envs.skill import UnknownSkillError, get_skill, skill_names
+from envs import UnknownSkillError, get_skill, skill_names
 from experiments.cli import HelpFormatter, UsageError, job_main, parse_ids, parse_method_specs
 from experiments.data import rail as rail_data
 from experiments.protocols import benchmark

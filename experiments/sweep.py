@@ -29,7 +29,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
-from envs.skill import get_skill
+from envs import get_skill
 from experiments.cli import (
     HelpFormatter,
     UsageError,

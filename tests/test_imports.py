@@ -195,12 +195,6 @@ def test_the_layers_arrows_point_one_way(graph):
     assert not wrong, "\n".join(wrong)
 
 
-def test_no_import_cycle_in_mcelmap_and_envs_or_across_packages(graph):
-    found = [c for c in cycles(graph) if {m.split(".")[0] for m in c} != {"experiments"}]
-    assert not found, f"import cycles:\n{_text(found)}"
-
-
-@pytest.mark.xfail(reason="experiments rail<->rail_report cycle, being removed", strict=True)
-def test_no_import_cycle_in_experiments(graph):
-    found = [c for c in cycles(graph) if {m.split(".")[0] for m in c} == {"experiments"}]
+def test_no_import_cycle(graph):
+    found = cycles(graph)
     assert not found, f"import cycles:\n{_text(found)}"

@@ -34,8 +34,7 @@ import mujoco
 import numpy as np
 from dm_control import mjcf
 
-from envs import EpisodeConfig, run_episode
-from envs.tasks import make_task
+from envs import EpisodeConfig, make_task, run_episode
 from experiments.bench.report import write_readme
 from experiments.data import rail as rail_data
 from experiments.running.files import write_text_atomically

@@ -38,6 +38,7 @@ import numpy as np
 import scipy.io
 from tqdm import tqdm
 
+from envs.skills import BUILT_IN
 from experiments.data.download import (
     DEFAULT_TIMEOUT,
     ChecksumMismatchError,
@@ -51,7 +52,7 @@ from experiments.running.files import write_text_atomically
 
 logger = logging.getLogger(__name__)
 
-SKILLS: tuple[str, ...] = ("PRESSING", "PUSHING", "REACHING", "WRITING")
+SKILLS: tuple[str, ...] = tuple(skill.data for skill in BUILT_IN)
 ENV_VAR = "MCELMAP_RAIL_DIR"
 CHECKSUMS_FILE = "SHA256SUMS"
 
@@ -112,15 +113,12 @@ RAIL_SHA256: Mapping[str, str] = MappingProxyType(
 """{``"<SKILL>/<user>.mat"``: SHA-256} for every file of the full data set (users 1..10)."""
 
 REFERENCE_OBJECT_POSITIONS: Mapping[str, tuple[tuple[float, float, float], ...]] = MappingProxyType(
-    {
-        "PRESSING": ((0.799, -0.282, 0.056), (0.727, -0.270, 0.057)),
-        "PUSHING": ((0.846, 0.064, 0.078), (0.814, 0.393, 0.075)),
-        "REACHING": ((0.697, -0.032, 0.018), (0.619, 0.453, 0.020)),
-        "WRITING": ((0.430, -0.555, -0.022),),
-    }
+    {skill.data: tuple(tuple(pose[:3]) for pose in skill.placements) for skill in BUILT_IN}
 )
 """The data README's object position (m, robot base frame) in each placement of a skill:
-``REFERENCE_OBJECT_POSITIONS[skill][placement]``. Its length is the number of placements."""
+``REFERENCE_OBJECT_POSITIONS[skill][placement]``, the positions of the skills' scene
+placements (:attr:`envs.skills.base.Skill.placements`, where they are written). Its length is
+the number of placements."""
 
 # How far (m) an object pose may sit from the README's position of its placement before the
 # loader warns that the alternation rule may not hold for that file.

@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs import get_skill
 from experiments.cli import MethodSpec
-from experiments.data.rail import REFERENCE_OBJECT_POSITIONS
 from experiments.errors import UsageError
 from experiments.protocols.rail import MODES, N_NODES
 from experiments.recording import selection
@@ -61,7 +61,7 @@ LETTER_SIZE = 0.15
 LETTER_CENTRE = np.array([0.63, -0.18])
 PEN_HEIGHT = 0.005
 LETTER_DURATION = 8.0
-BOARD_POSE = np.array([*REFERENCE_OBJECT_POSITIONS["WRITING"][0], 0.0, 0.0, 0.0, 1.0])
+BOARD_POSE = np.array(get_skill("write").placements[0])
 METRIC_COLUMNS = ("ink_frechet_mm", "ink_angular", "ink_jerk", "pen_on_fraction")
 
 

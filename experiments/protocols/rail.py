@@ -33,7 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.skill import get_skill
+from envs import get_skill
+from envs.config import MODES
 from experiments.cli import MethodSpec
 from experiments.data.rail import Demonstration
 from experiments.errors import UsageError
@@ -48,8 +49,7 @@ N_NODES = 100
 SMOKE_EPISODES = 2
 #: The training groupings, in report order.
 GROUPINGS = ("start", "placement")
-#: The simulation modes and tool orientations.
-MODES = ("dynamic", "kinematic")
+#: The tool orientations (the simulation modes are envs': :data:`envs.config.MODES`).
 ORIENTATIONS = ("down", "demo")
 #: The ``start_group`` of a model fitted over every start pose.
 ALL_STARTS = "all"

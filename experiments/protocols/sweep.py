@@ -35,7 +35,8 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from envs.skill import UnknownSkillError, get_skill, skill_names
+from envs import UnknownSkillError, get_skill
+from envs.skills import BUILT_IN
 from experiments.cli import MethodSpec, format_value, parse_method_specs
 from experiments.errors import UsageError
 from experiments.protocols.letters import LetterProtocol
@@ -191,7 +192,7 @@ def _run_table(table, index: int) -> dict:
 
 def _parse_run(raw: dict, path: Path) -> SweepRun:
     letter = raw.get("letter")
-    default_skills = ["write"] if letter else list(skill_names()[:4])
+    default_skills = ["write"] if letter else [skill.name for skill in BUILT_IN]
     skills = _list_of(raw.get("skills", default_skills), "skills", str)
     try:
         skills = tuple(get_skill(s).name for s in skills)

@@ -87,6 +87,8 @@ import rerun as rr
 import rerun.blueprint as rrb
 from rerun.error_utils import catch_and_log_exceptions
 
+from envs.geometry import GEOM_KINDS
+
 log = logging.getLogger(__name__)
 
 TIMELINE = "sim_time"
@@ -117,7 +119,6 @@ at every step (:func:`line_steps`): a third of a pixel in a plot 300 pixels high
 WORLD_BODY = "world"
 """MuJoCo's world body: geoms attached to it may be given without a pose in ``body_names``."""
 
-GEOM_KINDS = ("box", "capsule", "cylinder", "sphere", "ellipsoid", "plane")
 
 PART_SUFFIX = ".part"
 

@@ -18,7 +18,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
-from envs.skill import Skill, get_skill  # noqa: E402
+from envs import Skill, get_skill  # noqa: E402
 from experiments.protocols.rail import ALL_STARTS  # noqa: E402
 from experiments.protocols.rail import GROUPINGS as PROTOCOL_GROUPINGS  # noqa: E402
 from experiments.reporting.fit_summary import fit_summary, format_number, format_triple  # noqa: E402

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from envs.skill import get_skill
+from envs import get_skill
 
 
 @dataclass(frozen=True)

@@ -40,9 +40,8 @@ REPORT_RATE_HZ = 50.0
 #: Rate of the recorded steps of a Rerun recording (frame k: the first control step at or
 #: after k / RECORD_RATE_HZ s; the last step is recorded too).
 RECORD_RATE_HZ = 30.0
-GEOM_KINDS = {"box", "capsule", "cylinder", "sphere", "ellipsoid", "plane"}
 _ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
-JOINT_NAMES = ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")
+
 
 @dataclass(frozen=True)
 class EpisodeSpec:
@@ -305,34 +304,6 @@ def record_steps(times: np.ndarray, rate_hz: float) -> np.ndarray:
     return keep if keep[-1] == len(times) - 1 else np.append(keep, len(times) - 1)
 
 
-#: Event kind (or ``kind:`` prefix) -> what its magnitude is, its unit, and the factor from
-#: the event's SI magnitude (:class:`envs.events.EventLog`) to that unit.
-EVENT_MAGNITUDES = {
-    "contact_start": ("force", "N", 1.0),
-    "contact_end": ("peak force", "N", 1.0),
-    "press_onset": ("travel", "mm", 1e3),
-    "press_release": ("travel", "mm", 1e3),
-    "target_enter": ("distance", "mm", 1e3),
-    "target_exit": ("distance", "mm", 1e3),
-    "pen_down": ("force", "N", 1.0),
-    "pen_up": ("force", "N", 1.0),
-    "joint_limit": ("angle", "rad", 1.0),
-    "ik_cannot_follow": ("reference tip error", "mm", 1e3),
-}
-
-
-def event_text(event: envs.Event) -> str:
-    """``"<bodies>: <what> <value> <unit>"``, e.g. ``"ur5e/presser/rod / buttons/cap_0: peak
-    force 50.51 N"``; an event whose kind has no magnitude (``unstable``) gives its bodies."""
-    bodies = " / ".join(event.bodies)
-    described = EVENT_MAGNITUDES.get(event.kind.split(":")[0])
-    if described is None:
-        return bodies
-    what, unit, scale = described
-    value = f"{what} {event.magnitude * scale:.4g} {unit}"
-    return f"{bodies}: {value}" if bodies else value
-
-
 def _signals(skill: envs.Skill, series: envs.TimeSeries, keep: np.ndarray) -> tuple[dict, dict]:
     """The recording's scalar signals (name -> (S,) or (S, n)) and the names of the columns
     of the (S, n) ones: the tip error, the tool's contact force on the task targets (unless
@@ -366,14 +337,14 @@ def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) 
             quat=np.asarray(g.quat, dtype=np.float64),
         )
         for i, g in enumerate(result.geometry or ())
-        if g.type in GEOM_KINDS
+        if g.type in envs.GEOM_KINDS
     )
     # Only the bodies something is drawn on: a frame without geoms needs no pose.
     drawn = {g.body for g in geoms}
     bodies = [i for i, name in enumerate(series.body_names) if name in drawn]
     signals, signal_series = _signals(envs.get_skill(spec.skill), series, keep)
     events = tuple(
-        (float(e.time), str(e.kind), event_text(e))
+        (float(e.time), str(e.kind), envs.describe_event(e))
         for e in result.events
         if times[0] <= e.time <= times[-1]
     )
@@ -388,7 +359,7 @@ def _recording(spec: EpisodeSpec, result: envs.EpisodeResult, keep: np.ndarray) 
         reproduction=spec.path,
         target=series.target[keep],
         tip=series.tip[keep],
-        joint_names=JOINT_NAMES,
+        joint_names=envs.JOINT_NAMES,
         joints=series.q[keep],
         signals=signals,
         events=events,

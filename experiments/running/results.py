@@ -142,10 +142,14 @@ class ResultsTable:
 
     def drop_other_versions(self, version: str, column: str = "code_version") -> int:
         """Remove the rows whose ``column`` is not ``version`` (asked for explicitly, e.g. by
-        ``--drop-other-versions`` after a full rerun); how many were removed."""
+        ``--drop-other-versions`` after a full rerun), and the columns of an older job that no
+        row left fills; how many rows were removed."""
         stale = [key for key, row in self._rows.items() if row.get(column, "") != version]
         for key in stale:
             del self._rows[key]
+        # An older job's columns go with the last row that filled them.
+        self._extra_columns = tuple(c for c in self._extra_columns
+                                    if any(row.get(c) for row in self._rows.values()))  # fmt: skip
         return len(stale)
 
     def save(self, order: Callable[[dict[str, str]], object] | None = None) -> None:

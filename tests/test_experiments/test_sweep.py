@@ -17,7 +17,7 @@ from experiments.running.episode_row import result_columns
 
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 DATA = Path(os.environ.get(rail_data.ENV_VAR, ROOT.parent / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
 #: Columns that differ between two runs of the same episodes.

@@ -22,7 +22,7 @@ from mcelmap.metrics import dtw, frechet, resample, sse
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
-SHARED_REFERENCE = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "mccb"
+SHARED_REFERENCE = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "mccb"
 
 
 class RecordingMethod:

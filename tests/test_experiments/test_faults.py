@@ -55,7 +55,7 @@ from mcelmap import (
 from mcelmap.authors import AuthorsMCElmap
 from mcelmap.baselines import ALL_METHODS, METHODS, make_method
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
+DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
 
 

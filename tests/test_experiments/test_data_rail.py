@@ -26,7 +26,7 @@ from experiments.data import rail
 from experiments.data.download import parse_sha256sums, part_path
 
 REAL_DATA_DIR = Path(
-    os.environ.get(rail.ENV_VAR) or Path(__file__).resolve().parents[2] / "shared" / "data" / "rail"
+    os.environ.get(rail.ENV_VAR) or Path(__file__).resolve().parents[3] / "shared" / "data" / "rail"
 )
 PAPER_USERS = range(1, 9)
 DEMOS_PER_USER = {"PRESSING": 6, "PUSHING": 6, "REACHING": 6, "WRITING": 3}

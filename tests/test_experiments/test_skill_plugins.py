@@ -14,7 +14,7 @@ from experiments.protocols.rail import SMOKE_EPISODES
 from experiments.running.episode_row import BASE_COLUMNS, EpisodeRow, result_columns
 from experiments.running.results import ResultsTable
 
-ROOT = Path(__file__).parents[1]
+ROOT = Path(__file__).parents[2]
 DATA = Path(os.environ.get(rail_data.ENV_VAR, ROOT.parent / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
 BUILT_IN = ("press", "push", "reach", "write")

@@ -15,7 +15,7 @@ from experiments.data import rail as rail_data
 from experiments.recording.recorder import FRAME_TIMELINE, TIMELINE, RunRecorder, VideoFile
 from experiments.recording.video import FPS, HEIGHT, WIDTH, Mp4Writer, VideoRecorder
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
+DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
 
 

@@ -24,7 +24,7 @@ from mcelmap.baselines import ALL_METHODS
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[2] / "shared/data/rail"))
+DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
 needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
 
 
