@@ -1,7 +1,7 @@
 """Method parameters on the command line: the ``--method`` grammar, the spec echo, plug-ins.
 
 (``make_method(params=...)`` and ``check_method_params`` are tested in
-tests/mcelmap/test_baselines.py.)"""
+tests/test_mcelmap/test_baselines.py.)"""
 
 import csv
 import json

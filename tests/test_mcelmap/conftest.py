@@ -1,4 +1,10 @@
-"""Fixtures of the tests of mcelmap: NShape, and every method fitted to it (cached)."""
+"""Fixtures of the tests of mcelmap: NShape, and every method fitted to it (cached).
+
+This folder mirrors the package, one test file per module, but is not named ``mcelmap``:
+pytest puts ``tests/`` on ``sys.path``, where a folder ``mcelmap`` without ``__init__.py``
+is a namespace package that Python prefers to an editable install's finder, so ``import
+mcelmap`` would find the tests instead of the package. No ``__init__.py`` here either: the
+test files' basenames are unique, and ``synthetic`` comes from ``tests/`` as before."""
 
 from __future__ import annotations
 
