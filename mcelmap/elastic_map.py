@@ -107,7 +107,8 @@ class MCElmap:
         iterations without a convergence test, Douglas-Peucker initial nodes, as-printed
         coordinates, and ignores ``stretch``, ``bend``, the gains, ``smoothing_update``,
         ``init`` and ``coordinate_scale``), ``"uniform"`` (w = 1/3 each), ``"cartesian"``
-        (w = (1, 0, 0)), or explicit (w_X, w_T, w_L) >= 0 with a positive sum.
+        (w = (1, 0, 0)), or explicit (w_X, w_T, w_L) >= 0 with a positive sum. ``fit``
+        resolves it to a strategy of :mod:`mcelmap.weighting`.
     stretch, bend:
         lambda and mu: ``"auto"`` for eqs. (calc-lambda), (calc-mu), or fixed non-negative
         numbers.

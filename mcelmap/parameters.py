@@ -207,7 +207,7 @@ class Array(ParameterConstraint):
         return "an array"
 
 
-Constraints = Mapping[str, list[ParameterConstraint | None]]
+ParameterConstraints = Mapping[str, list[ParameterConstraint | None]]
 
 
 def _describe(constraints: list[ParameterConstraint | None]) -> str:
@@ -228,7 +228,7 @@ def parameter_problem(
     return f"{name} must be {_describe(constraints)}, got {value!r}"
 
 
-def declared_constraints(cls: type) -> Constraints | None:
+def declared_constraints(cls: type) -> ParameterConstraints | None:
     """The ``_parameter_constraints`` a class declares, or None if it declares none."""
     declared = getattr(cls, "_parameter_constraints", None)
     return declared if isinstance(declared, Mapping) else None
