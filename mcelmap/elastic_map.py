@@ -245,8 +245,8 @@ class MCElmap:
         """
         validate_parameters(self)
         weighting = resolve_weighting(self.weighting)
-        authors = weighting.authors_estimator(self.n_nodes, self.max_iter)
-        if authors is not None:
+        if weighting.is_authors_code:
+            authors = AuthorsMCElmap(n_nodes=self.n_nodes, n_iter=self.max_iter)
             return self._take_authors_fit(authors.fit(demos, constraints))
         demos = validate_demonstrations(demos)
         n_dims = demos[0].shape[1]

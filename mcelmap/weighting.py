@@ -31,15 +31,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mcelmap.problem import ALL
 from mcelmap.tuning import minimize_on_simplex, weights_from_alphas
-
-if TYPE_CHECKING:
-    from mcelmap.authors import AuthorsMCElmap
 
 __all__ = [
     "AuthorsCode",
@@ -91,9 +87,9 @@ class Weighting:
         """The coordinates (0 = X, 1 = T, 2 = L) the M-step needs: those of nonzero weight."""
         return ALL
 
-    def authors_estimator(self, n_nodes: int, n_iter: int) -> AuthorsMCElmap | None:
-        """The estimator that fits in this package's EM's place, or None for this EM."""
-        return None
+    #: Whether the whole fit is :class:`mcelmap.authors.AuthorsMCElmap`'s instead of this
+    #: package's EM (the ``"authors"`` face).
+    is_authors_code = False
 
     def choose(
         self,
@@ -154,11 +150,7 @@ class AuthorsCode(Weighting):
     """``"authors"``: the whole fit is :class:`mcelmap.authors.AuthorsMCElmap`'s."""
 
     name = "authors"
-
-    def authors_estimator(self, n_nodes: int, n_iter: int) -> AuthorsMCElmap:
-        from mcelmap.authors import AuthorsMCElmap
-
-        return AuthorsMCElmap(n_nodes=n_nodes, n_iter=n_iter)
+    is_authors_code = True
 
 
 class Fixed(Weighting):

@@ -97,9 +97,13 @@ def test_strategies_choose_without_the_objective_unless_they_search():
 
 
 def test_only_authors_hands_the_fit_to_another_estimator():
-    assert isinstance(resolve_weighting("authors").authors_estimator(20, 3), AuthorsMCElmap)
+    assert resolve_weighting("authors").is_authors_code
     for name in ("validated", "auto", "beta-only", "uniform", "cartesian"):
-        assert resolve_weighting(name).authors_estimator(20, 3) is None
+        assert not resolve_weighting(name).is_authors_code
+    demos = random_demos(np.random.default_rng(3), 3, 60, 2)
+    ours = MCElmap(n_nodes=20, weighting="authors", max_iter=3).fit(demos)
+    theirs = AuthorsMCElmap(n_nodes=20, n_iter=3).fit(demos)
+    np.testing.assert_array_equal(ours.nodes_, theirs.nodes_)
 
 
 # The fits of a small random problem at 5aac0f4, before the weightings became strategies
