@@ -78,7 +78,7 @@ class TimeSeries:
         target: tip target (S, 3), m; tip: actual tool tip (S, 3), m.
         contact_force: total normal force of the tool's working geom on the task
             targets (S,), N.
-        task: the task's series, e.g. ``button_travel`` (S, n_caps) m, ``block_pos``
+        skill_series: the skill's series, e.g. ``button_travel`` (S, n_caps) m, ``block_pos``
             (S, 3) m, ``pen_force`` (S,) N (documented on each task class of
             :mod:`envs.skills`).
         body_names: MuJoCo body names (nbody,), the index of ``body_pos``/``body_quat``.
@@ -92,7 +92,7 @@ class TimeSeries:
     target: np.ndarray
     tip: np.ndarray
     contact_force: np.ndarray
-    task: dict[str, np.ndarray]
+    skill_series: dict[str, np.ndarray]
     body_names: tuple[str, ...]
     body_pos: np.ndarray
     body_quat: np.ndarray
@@ -106,7 +106,7 @@ class TimeSeries:
             target=self.target[:steps],
             tip=self.tip[:steps],
             contact_force=self.contact_force[:steps],
-            task={k: v[:steps] for k, v in self.task.items()},
+            skill_series={k: v[:steps] for k, v in self.skill_series.items()},
             body_names=self.body_names,
             body_pos=self.body_pos[:steps],
             body_quat=self.body_quat[:steps],
@@ -135,7 +135,7 @@ class EpisodeResult:
             episode that never started (``reason`` says why). invalid_reason: why an episode
             that ran is not valid ('' otherwise).
         completed: the trajectory ran to its end.
-        task: the task summary (:class:`envs.skills.press.PressSummary`, ``PushSummary``,
+        summary: the skill's summary (:class:`envs.skills.press.PressSummary`, ``PushSummary``,
             ``ReachSummary`` or ``WriteSummary``), None if the episode never started.
         events: the event log, in time order (:class:`envs.events.Event`).
         tracking_rms, tracking_max: actual tool tip vs target over the tracked steps, m.
@@ -163,7 +163,7 @@ class EpisodeResult:
     completed: bool = False
     valid: bool = False
     invalid_reason: str = ""
-    task: object = None
+    summary: object = None
     events: list[Event] = field(default_factory=list)
     tracking_rms: float = np.nan
     tracking_max: float = np.nan
@@ -507,7 +507,7 @@ def _result(
     """Fill ``result`` from the finished episode."""
     state, controller, cfg = task.state, task.controller, task.config
     steps = state.steps
-    result.task = task.finish(motion_end=traj.motion_end)
+    result.summary = task.finish(motion_end=traj.motion_end)
     result.wall_time = record.wall_time
     result.steps = steps
     result.sim_time = steps * cfg.dt
@@ -523,7 +523,10 @@ def _result(
     result.invalid_reason = validity(result, cfg)
     result.valid = not result.invalid_reason
     result.success = bool(
-        result.completed and result.valid and result.task.success and not result.unwanted_contacts
+        result.completed
+        and result.valid
+        and result.summary.success
+        and not result.unwanted_contacts
     )
     result.timing = timing
     if record.series is not None:
@@ -541,7 +544,7 @@ def _allocate_series(
         target=np.zeros((steps, 3)),
         tip=np.zeros((steps, 3)),
         contact_force=np.zeros(steps),
-        task=task_series,
+        skill_series=task_series,
         body_names=tuple(model.body(b).name for b in range(model.nbody)),
         body_pos=np.zeros((steps, model.nbody, 3)),
         body_quat=np.zeros((steps, model.nbody, 4)),

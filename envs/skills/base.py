@@ -29,7 +29,7 @@ class SignalPlot:
     """The time series a skill's report plots and how.
 
     Attributes:
-        series: the key of the task's series (``TimeSeries.task``).
+        series: the key of the task's series (``TimeSeries.skill_series``).
         label: the axis label, unit included, e.g. ``"cap travel (mm)"``.
         scale: factor from the series' SI unit to the label's unit.
         title: the figure title.

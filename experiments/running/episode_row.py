@@ -30,7 +30,7 @@ class EpisodeRow:
     ``tracking_rms`` / ``tracking_max`` (m), ``unwanted_contacts``, ``ik_failures``,
     ``ik_fallbacks``, ``joint_limit_hits``, ``physics_warnings``, ``start_converged``,
     ``fit_seconds`` (the model's fit), ``episode_seconds`` (wall time), ``sim_time`` (s);
-    ``task``: the skill's cells (:meth:`envs.skill.Skill.summary_cells`).
+    ``summary``: the skill's cells (:meth:`envs.skills.base.Skill.summary_cells`).
     """
 
     skill: str
@@ -65,30 +65,28 @@ class EpisodeRow:
     fit_seconds: float | None = None
     episode_seconds: float | None = None
     sim_time: float | None = None
-    task: dict = field(default_factory=dict)
+    summary: dict = field(default_factory=dict)
 
     def cells(self) -> dict:
         """The row as ``{column: value}``, every column of :func:`result_columns` of its
-        skill (the skill's cells empty when ``task`` has none).  Raises ValueError if
-        ``task`` holds a cell that is not one of the skill's columns."""
+        skill (the skill's cells empty when ``summary`` has none).  Raises ValueError if
+        ``summary`` holds a cell that is not one of the skill's columns."""
         own = get_skill(self.skill).summary_columns
-        unknown = sorted(set(self.task) - set(own))
+        unknown = sorted(set(self.summary) - set(own))
         if unknown:
             raise ValueError(f"{self.skill} has no result columns {unknown}")
         row = {name: getattr(self, name) for name in BASE_COLUMNS}
-        return row | {name: self.task.get(name) for name in own}
+        return row | {name: self.summary.get(name) for name in own}
 
 
 #: The columns of :class:`EpisodeRow`'s own fields, in order.
-BASE_COLUMNS = tuple(f.name for f in dataclasses.fields(EpisodeRow) if f.name != "task")
+BASE_COLUMNS = tuple(f.name for f in dataclasses.fields(EpisodeRow) if f.name != "summary")
 #: The columns that identify an episode: a rerun skips an episode whose key is in results.csv
 #: (unless that row is a crash) and replaces its row when it runs it again.
 KEY_COLUMNS = (
     "skill", "group", "placement", "start_group", "start_pose", "method", "train_users",
     "test_user", "demo", "seed", "mode", "orientation", "smoke", "code_version",
 )  # fmt: skip
-#: The identity fields (a spec's part of a row): everything before ``success``.
-IDENTITY_COLUMNS = BASE_COLUMNS[: BASE_COLUMNS.index("success")]
 
 
 def result_columns(skill: str) -> tuple[str, ...]:

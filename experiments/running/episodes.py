@@ -84,7 +84,8 @@ class EpisodeSpec:
     video: str = ""
 
     def identity(self) -> dict:
-        """The row's identity fields (:data:`experiments.running.episode_row.IDENTITY_COLUMNS`)."""
+        """The row's identity fields (those of :class:`experiments.running.episode_row.EpisodeRow`
+        before ``success``)."""
         return {
             "skill": self.skill,
             "placement": self.placement,
@@ -221,7 +222,7 @@ def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
         fit_seconds=spec.fit_seconds,
         episode_seconds=seconds,
         sim_time=result.sim_time,
-        task=envs.get_skill(spec.skill).summary_cells(result.task),
+        summary=envs.get_skill(spec.skill).summary_cells(result.summary),
     ).cells()
     video_path = str(video_file[0]) if video_file else ""
     if result.series is None or len(result.series.time) == 0:
@@ -284,11 +285,11 @@ def _report_series(skill: str, result: envs.EpisodeResult, keep: np.ndarray) -> 
     """The time series the report draws (subsampled) and the skill's ink trace (``ink``)."""
     series = result.series
     out = {"time": series.time[keep], "tip": series.tip[keep]}
-    for name, values in series.task.items():
+    for name, values in series.skill_series.items():
         out[name] = np.asarray(values)[keep]
     trace = envs.get_skill(skill).trace
-    if trace is not None and result.task is not None:
-        out["ink"] = np.asarray(getattr(result.task, trace))
+    if trace is not None and result.summary is not None:
+        out["ink"] = np.asarray(getattr(result.summary, trace))
     return out
 
 
@@ -314,7 +315,7 @@ def _signals(skill: envs.Skill, series: envs.TimeSeries, keep: np.ndarray) -> tu
     if all(s.name != "contact_force_n" for s in skill.recorded.values()):
         signals["contact_force_n"] = np.asarray(series.contact_force)[keep]
     for name, recorded in skill.recorded.items():
-        values = np.asarray(series.task[name])[keep]
+        values = np.asarray(series.skill_series[name])[keep]
         signals[recorded.name] = values
         if recorded.columns is not None:
             signal_series[recorded.name] = tuple(

@@ -90,7 +90,7 @@ def test_the_path_follower_presses_both_buttons_as_an_agent_in_the_environment(d
     assert env.task.failure == ""
     assert rewards[0] == 0.0 and rewards[-1] == 1.0 and 0.5 in rewards  # cap 0, then cap 1
     batch = envs.run_episode("press", demo.pos[::10], demo.obj, demo_times=demo.time)
-    assert batch.success and batch.task.in_order
+    assert batch.success and batch.summary.in_order
 
 
 def test_gymnasium_wrapper():

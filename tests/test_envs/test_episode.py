@@ -34,20 +34,20 @@ def _press(depth: float):
 def test_the_tool_5_mm_into_a_button_presses_it():
     result = _press(0.005)
     assert result.completed and result.unwanted_contacts == 0, result.reason
-    first, second = result.task.buttons
+    first, second = result.summary.buttons
     assert second.n_presses == 1 and first.n_presses == 0
     assert 0.003 < second.peak_travel < 0.006
     assert 2.0 < second.peak_force < 5.0
     assert [e.kind for e in result.events if e.kind.startswith("press")] == ["press_onset"]
-    travel = result.series.task["button_travel"][:, 1]
+    travel = result.series.skill_series["button_travel"][:, 1]
     assert travel[-1] == pytest.approx(second.peak_travel, abs=5e-4)  # held at the end
 
 
 def test_a_tool_hovering_1_cm_above_a_button_does_not_touch_it():
     result = _press(-0.010)
     assert result.completed and not result.success
-    assert result.task.n_presses == 0 and result.task.peak_force == 0.0
-    assert result.series.task["button_travel"].max() <= 0.0  # never pushed in
+    assert result.summary.n_presses == 0 and result.summary.peak_force == 0.0
+    assert result.series.skill_series["button_travel"].max() <= 0.0  # never pushed in
     assert not [e for e in result.events if e.kind.startswith("contact")]
 
 
@@ -105,7 +105,7 @@ def test_series_and_recorder_cover_every_step():
     assert s.body_pos.shape == (steps, len(s.body_names), 3)
     assert s.body_quat.shape == (steps, len(s.body_names), 4)
     np.testing.assert_allclose(np.linalg.norm(s.body_quat, axis=2), 1.0)
-    assert s.task["button_travel"].shape == (steps, 2)
+    assert s.skill_series["button_travel"].shape == (steps, 2)
     assert {g.body for g in result.geometry} <= set(s.body_names)
     assert np.all(np.diff(s.time) > 0)
 
@@ -205,8 +205,8 @@ def test_ik_period_interpolates_between_solves(demo):
 def test_a_tracked_pressing_demonstration_presses_both_buttons_in_order(demo, index):
     d = demo("PRESSING", 1, index)  # indices 0, 2: first configuration; 1, 3: second
     result = run_episode("press", d.pos, d.obj, demo_times=d.time)
-    assert result.success, (result.reason, result.task)
-    assert [b.n_presses for b in result.task.buttons] == [1, 1]
+    assert result.success, (result.reason, result.summary)
+    assert [b.n_presses for b in result.summary.buttons] == [1, 1]
     onsets = [e for e in result.events if e.kind == "press_onset"]
     assert [e.bodies[0] for e in onsets] == ["buttons/cap_0", "buttons/cap_1"]
 
@@ -216,12 +216,12 @@ def test_a_tracked_pressing_demonstration_presses_both_buttons_in_order(demo, in
 def test_a_pushing_demonstration_pushes_the_block_into_its_goal(demo, index):
     d = demo("PUSHING", 1, index)
     result = run_episode("push", d.pos, d.obj, demo_times=d.time)
-    assert result.success, (result.reason, result.task)
-    assert result.task.displacement > 0.02 and result.task.moved_only_by_tool
-    assert result.task.peak_force > 0.5
-    block = result.series.task["block_pos"]
+    assert result.success, (result.reason, result.summary)
+    assert result.summary.displacement > 0.02 and result.summary.moved_only_by_tool
+    assert result.summary.peak_force > 0.5
+    block = result.series.skill_series["block_pos"]
     assert np.linalg.norm(block[-1, :2] - block[0, :2]) == pytest.approx(
-        result.task.displacement, abs=1e-3
+        result.summary.displacement, abs=1e-3
     )
 
 
@@ -231,8 +231,8 @@ def test_the_pen_along_a_line_on_the_board_leaves_a_trace_of_that_line():
     height = BOARD_POSE[2] + 0.008  # the tracked point 8 mm above the board: pen compressed
     path = np.c_[np.linspace(start, end, 30), np.full(30, height)]
     result = run_episode("write", path, BOARD_POSE, demo_times=np.linspace(0, 3, 30))
-    assert result.success, (result.reason, result.task.pen_on_fraction)
-    trace = result.task.trace
+    assert result.success, (result.reason, result.summary.pen_on_fraction)
+    trace = result.summary.trace
     direction = (end - start) / np.linalg.norm(end - start)
     offsets = trace[:, :2] - start
     along = offsets @ direction
@@ -240,17 +240,17 @@ def test_the_pen_along_a_line_on_the_board_leaves_a_trace_of_that_line():
     assert np.abs(across).max() < 1e-3  # on the line
     assert np.abs(trace[:, 2] - BOARD_POSE[2]).max() < 1e-3  # on the board plane
     assert along.min() < 2e-3 and along.max() > np.linalg.norm(end - start) - 2e-3  # all of it
-    assert 0.5 < result.task.peak_force < 3.5
+    assert 0.5 < result.summary.peak_force < 3.5
 
 
 @pytest.mark.slow
 def test_a_writing_demonstration_draws_its_stroke(demo):
     d = demo("WRITING", 1, 1)  # user 1 writes low: 1..8 mm above the board
     result = run_episode("write", d.pos, d.obj, demo_times=d.time)
-    assert result.success and result.task.pen_on_fraction > 0.99
-    assert np.abs(result.task.trace[:, 2] - d.obj[2]).max() < 1e-3
+    assert result.success and result.summary.pen_on_fraction > 0.99
+    assert np.abs(result.summary.trace[:, 2] - d.obj[2]).max() < 1e-3
     nearest = np.min(
-        np.linalg.norm(result.task.trace[::50, None, :2] - d.pos[None, :, :2], axis=2), axis=1
+        np.linalg.norm(result.summary.trace[::50, None, :2] - d.pos[None, :, :2], axis=2), axis=1
     )
     assert nearest.max() < 2e-3  # the ink follows the demonstrated stroke
 
@@ -274,7 +274,7 @@ def test_every_rail_demonstration_is_tracked_within_2_mm_and_succeeds(user_demos
             assert result.physics_warnings == 0 and result.unwanted_contacts == 0
             if not result.success:
                 failed.add((user, index))
-                assert [b.n_presses for b in result.task.buttons] == [1, 0]
+                assert [b.n_presses for b in result.summary.buttons] == [1, 0]
     assert failed == (SHALLOW_SECOND_PRESSES if skill == "PRESSING" else set())
 
 
@@ -284,7 +284,7 @@ def _fingerprint(result) -> tuple:
             result.steps, result.ik_fallbacks, result.unwanted_contacts,
             [(e.time, e.kind, e.bodies, e.magnitude) for e in result.events],
             series.q.tobytes(), series.tip.tobytes(), series.body_pos.tobytes(),
-            {k: v.tobytes() for k, v in series.task.items()})  # fmt: skip
+            {k: v.tobytes() for k, v in series.skill_series.items()})  # fmt: skip
 
 
 def test_a_reused_scene_gives_a_fresh_scenes_result_bit_for_bit(demo):

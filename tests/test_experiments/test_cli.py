@@ -114,7 +114,7 @@ def _fake_result():
     return SimpleNamespace(
         success=True, valid=True, invalid_reason="", reason="", completed=True,
         tracking_rms=1e-4, tracking_max=2e-4, unwanted_contacts=0, ik_failures=0, ik_fallbacks=0,
-        joint_limit_hits=0, physics_warnings=0, start=None, sim_time=1.0, task=None, series=None,
+        joint_limit_hits=0, physics_warnings=0, start=None, sim_time=1.0, summary=None, series=None,
     )  # fmt: skip
 
 

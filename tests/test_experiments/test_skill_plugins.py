@@ -31,10 +31,10 @@ def test_the_columns_are_the_committed_reports_columns(name):
 
 def test_a_row_cell_the_schema_does_not_have_is_an_error(tmp_path):
     identity = {c: "" for c in BASE_COLUMNS[: BASE_COLUMNS.index("success")]}
-    row = EpisodeRow(**(identity | {"skill": "reach"}), task={"closest_approach": 0.1})
+    row = EpisodeRow(**(identity | {"skill": "reach"}), summary={"closest_approach": 0.1})
     assert row.cells()["closest_approach"] == 0.1 and row.cells()["time_within"] is None
     with pytest.raises(ValueError, match=r"reach has no result columns \['n_presses'\]"):
-        EpisodeRow(**(identity | {"skill": "reach"}), task={"n_presses": 2}).cells()
+        EpisodeRow(**(identity | {"skill": "reach"}), summary={"n_presses": 2}).cells()
     table = ResultsTable(tmp_path / "results.csv", ("a", "b"), ("a",))
     with pytest.raises(ValueError, match=r"\['c'\] are not columns"):
         table.add({"a": 1, "c": 2})
