@@ -94,8 +94,9 @@ def method_settings(name: str) -> dict:
 
 
 
-def _shape_task(task: tuple[str, tuple[str, ...], str]) -> list[dict]:
-    shape, methods, protocol = task
+def _score_shape(item: tuple[str, tuple[str, ...], str]) -> list[dict]:
+    """The rows of one shape's methods (run in a worker)."""
+    shape, methods, protocol = item
     version = code_version()
     return [{**row, "code_version": version} for row in run_shape(shape, methods, protocol)]
 
@@ -128,9 +129,9 @@ def default_out(args: argparse.Namespace, part: str) -> Path:
     return run_folder("lasa", f"{part} {described}{' quick' * args.quick}")
 
 
-def _crash_rows(task: tuple[str, tuple[str, ...], str], reason: str) -> list[dict]:
+def _crash_rows(item: tuple[str, tuple[str, ...], str], reason: str) -> list[dict]:
     """The rows of a shape whose worker crashed: one per method, ``crashed`` with the reason."""
-    shape, methods, protocol = task
+    shape, methods, protocol = item
     return [{"protocol": protocol, "shape": shape, "method": method, "code_version": code_version(),
              "crashed": True, "error": crash_reason(reason)} for method in methods]  # fmt: skip
 
@@ -158,11 +159,11 @@ def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
               "shapes", args.force, args.drop_other_versions)  # fmt: skip
     keys = [(args.protocol, shape, m, version) for shape in shapes for m in methods]
     todo = set(run.pending(keys))
-    tasks = []
+    items = []
     for s, shape in enumerate(shapes):
         pending = tuple(m for k, m in enumerate(methods) if s * len(methods) + k in todo)
         if pending:
-            tasks.append((shape, pending, args.protocol))
+            items.append((shape, pending, args.protocol))
     failures: list[dict] = []
 
     def finished(_index: int, shape_rows: list[dict]) -> None:
@@ -171,9 +172,9 @@ def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
         failures.extend(row for row in shape_rows if row["error"])
 
     def crashed(index: int, reason: str) -> None:
-        failures.extend(table.add(row) for row in _crash_rows(tasks[index], reason))
+        failures.extend(table.add(row) for row in _crash_rows(items[index], reason))
 
-    run.execute(_shape_task, tasks, executor, f"LASA shapes ({args.protocol})", finished, crashed)
+    run.execute(_score_shape, items, executor, f"LASA shapes ({args.protocol})", finished, crashed)
     rows = run.finish()
     all_shapes = tuple(s for s in PAPER_SHAPES if any(r["shape"] == s for r in rows))
     present = list(dict.fromkeys(r["method"] for r in rows))
@@ -186,7 +187,7 @@ def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
     readme = write_index(args.out)
     for r in failures:
         print(f"FAILED {r['method']} on {r['shape']}: {r['error']}", file=sys.stderr)
-    ran = sum(len(task[1]) for task in tasks)
+    ran = sum(len(item[1]) for item in items)
     print(f"{ran} results ({args.protocol} protocol) in {run.seconds:.1f} s with {args.jobs} "
           f"processes, {len(keys) - ran} already done; wrote {folder}/ and {readme}")  # fmt: skip
     return 1 if failures else 0

@@ -45,8 +45,15 @@ from experiments.cli import HelpFormatter, UsageError, job_main, parse_ids, pars
 from experiments.data import rail as rail_data
 from experiments.protocols import benchmark
 from experiments.protocols import rail as protocol_rail
-from experiments.protocols.letters import LetterProtocol, run_letter
-from experiments.protocols.rail import GROUPINGS, MODES, ORIENTATIONS, RailProtocol
+from experiments.protocols.letters import LETTER_METHODS, LetterProtocol, run_letter
+from experiments.protocols.rail import (
+    DEFAULT_METHOD,
+    DEFAULTS,
+    GROUPINGS,
+    MODES,
+    ORIENTATIONS,
+    RailProtocol,
+)
 from experiments.recording import selection
 from experiments.recording.capture import RunCapture
 from experiments.reporting.rail import RunFacts, summary_table, write_report
@@ -188,7 +195,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--group",
-        default="start",
+        default=DEFAULTS["groupings"][0],
         choices=(*GROUPINGS, "both"),
         help="training groups: start (the paper's protocol): one model per object "
         "placement and start pose; placement: one model per placement over all three starts; "
@@ -214,7 +221,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
                         "are embedded in the recording too")  # fmt: skip
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                         help="worker processes (capped at the number of episodes)")  # fmt: skip
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=int, default=DEFAULTS["seed"],
                         help="seed of the randomised methods (MCCB's mixture initialisation); "
                         "the simulation is deterministic")  # fmt: skip
     parser.add_argument(
@@ -224,11 +231,11 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
         "demonstrations, short "
         "(for CI)",
     )
-    parser.add_argument("--mode", default="dynamic", choices=MODES,
+    parser.add_argument("--mode", default=DEFAULTS["mode"], choices=MODES,
                         help="dynamic: position servos and contact physics move the arm and "
                         "the props; kinematic: the arm is placed on the IK solution, props do "
                         "not move (fast tracking checks)")  # fmt: skip
-    parser.add_argument("--orientation", default="down", choices=ORIENTATIONS,
+    parser.add_argument("--orientation", default=DEFAULTS["orientation"], choices=ORIENTATIONS,
                         help="tool orientation: straight down, or the demonstration's "
                         "(slerp of its raw end-effector quaternions)")  # fmt: skip
     parser.add_argument("--letter", help="with --skill write: a LASA shape drawn on the board")
@@ -271,7 +278,7 @@ def _check(args: argparse.Namespace) -> None:
 
 def parse_protocol(args: argparse.Namespace) -> RailProtocol | LetterProtocol:
     """The protocol the parsed arguments ask for (a letter's with ``--letter``)."""
-    default = "mc-elmap,cartesian" if args.letter else "mc-elmap"
+    default = LETTER_METHODS if args.letter else DEFAULT_METHOD
     methods = parse_method_specs(args.method if args.method is not None else default, "--method",
                                  ALL_METHODS)  # fmt: skip
     if args.letter:

@@ -164,6 +164,10 @@ def write_reports(sweep: Sweep, run: Run, current: list[dict], plans: dict, star
             work.append((sweep.out / folder, protocols[0].skill, outcomes, folder_fits, facts))
             sections.append(f"## {folder}\n\n{markdown_table(success_rows(rows))}\n\n"
                             f"[report]({folder}/README.md)")  # fmt: skip
+    for protocol in (p for p in sweep.protocols if isinstance(p, LetterProtocol)):
+        folder = f"write_{protocol.letter}"
+        sections.append(f"## {folder}\n\nThe letter {protocol.letter} on the board, its own "
+                        f"`results.csv`: [report]({folder}/README.md)")  # fmt: skip
     failures: dict[int, str] = {}
     run_tasks(_report_one, work, jobs, lambda i, r: None, failures.__setitem__, desc="reports")
     for index, reason in failures.items():

@@ -20,3 +20,20 @@ def test_a_readme_snippet_runs_as_written(code, capsys):
     exec(compile(code, "README.md", "exec"), {"__name__": "readme"})
     printed = capsys.readouterr().out
     assert printed.strip() and "nan" not in printed.lower()
+
+
+def test_the_readme_table_of_the_benchmark_is_the_benchmark_file():
+    from experiments.protocols import benchmark
+
+    assert benchmark.markdown_table() in README
+
+
+def test_the_layout_table_names_every_folder_of_the_packages():
+    root = Path(__file__).resolve().parents[1]
+    layout = README.split("## Layout")[1].split("\n## ")[0]
+    folders = [p for p in (root / "experiments").iterdir() if (p / "__init__.py").is_file()]
+    for folder in folders:
+        name = f"experiments/{folder.name}/"
+        assert name in layout or f"`{folder.name}/`" in layout, name
+    for top in ("mcelmap/", "envs/", "assets/", "experiments/", "reports/", "tests/"):
+        assert f"`{top}`" in layout

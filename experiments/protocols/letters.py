@@ -33,7 +33,7 @@ import numpy as np
 from envs import get_skill
 from experiments.cli import MethodSpec
 from experiments.errors import UsageError
-from experiments.protocols.rail import MODES, N_NODES
+from experiments.protocols.rail import DEFAULTS, MODES, N_NODES
 from experiments.recording import selection
 from experiments.recording.capture import RunCapture
 from experiments.reporting.letters import number, write_letter_report
@@ -47,7 +47,7 @@ from experiments.running.episodes import (
     plot_data_path,
     run_episodes,
 )
-from experiments.running.executor import local_executor
+from experiments.running.executor import Executor, local_executor
 from experiments.running.provenance import command_line
 from experiments.running.results import ResultsTable
 from experiments.running.run import Run, RunOptions, is_crash
@@ -93,6 +93,8 @@ def ink_scores(ink: np.ndarray, demos: list[np.ndarray]) -> dict:
     }
 
 
+#: The methods a letter run compares when none are given.
+LETTER_METHODS = "mc-elmap,cartesian"
 #: The columns that identify a letter episode.
 LETTER_KEY_COLUMNS = ("letter", *KEY_COLUMNS)
 #: The columns of a letter's results.csv.
@@ -106,13 +108,13 @@ class LetterProtocol:
 
     letter: str
     methods: tuple[MethodSpec, ...]
-    seed: int = 0
-    mode: str = "dynamic"
-    smoke: bool = False
+    seed: int = DEFAULTS["seed"]
+    mode: str = DEFAULTS["mode"]
+    smoke: bool = DEFAULTS["smoke"]
 
     @classmethod
-    def checked(cls, letter: str, methods, seed: int = 0, mode: str = "dynamic",
-                smoke: bool = False) -> LetterProtocol:  # fmt: skip
+    def checked(cls, letter: str, methods, seed: int = DEFAULTS["seed"],
+                mode: str = DEFAULTS["mode"], smoke: bool = DEFAULTS["smoke"]) -> LetterProtocol:
         """The protocol, its letter checked against the LASA shapes (a :class:`UsageError`
         naming ``--letter`` if it is not one)."""
         try:
@@ -130,8 +132,8 @@ class LetterProtocol:
     def describe(self) -> str:
         """The options that decide the results, as text (names a run folder)."""
         parts = [f"write letter={self.letter}", "method=" + "+".join(m.spec for m in self.methods)]
-        parts += [f"seed={self.seed}"] * (self.seed != 0) + [f"mode={self.mode}"] * (
-            self.mode != "dynamic")
+        parts += [f"{k}={getattr(self, k)}" for k in ("seed", "mode")
+                  if getattr(self, k) != DEFAULTS[k]]  # fmt: skip
         return " ".join(parts + ["smoke"] * self.smoke)
 
 
@@ -161,9 +163,12 @@ def plan(protocol: LetterProtocol) -> tuple[list[EpisodeSpec], list[np.ndarray]]
     return specs, demos
 
 
-def run_letter(protocol: LetterProtocol, options: RunOptions) -> int:
+def run_letter(
+    protocol: LetterProtocol, options: RunOptions, executor: Executor | None = None
+) -> int:
     """Fit, draw and score the letter for each method; write the report in ``options.out``.
-    Episodes already in its results.csv (same code) are skipped unless ``options.force``."""
+    Episodes already in its results.csv (same code) are skipped unless ``options.force``; they
+    run on ``executor`` (default: ``options.jobs`` local processes)."""
     specs, demos = plan(protocol)
     specs = selection.select(options, specs)  # --record-episodes, --video
     table = ResultsTable(options.out / "results.csv", LETTER_COLUMNS, LETTER_KEY_COLUMNS,
@@ -185,7 +190,7 @@ def run_letter(protocol: LetterProtocol, options: RunOptions) -> int:
 
     with RunCapture(options, "mcelmap-letters", any(specs[i].record for i in todo)) as capture:
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
-                     local_executor(options.jobs), f"{protocol.letter} on the board",
+                     executor or local_executor(options.jobs), f"{protocol.letter} on the board",
                      on_outcome=capture.log, row_of=scored,
                      crash_of=lambda spec, reason: {**crash_row(spec, reason),
                                                     "letter": protocol.letter})  # fmt: skip

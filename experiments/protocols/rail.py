@@ -27,6 +27,7 @@ reproduced by the model of its own placement and start pose; its goal comes from
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -102,10 +103,17 @@ class RailProtocol:
             value = getattr(self, name)
             if value is not None:
                 parts.append(f"{name}={'+'.join(map(str, value))}")
-        defaults = RailProtocol(self.skill, self.methods)
         parts += [f"{k}={getattr(self, k)}" for k in ("seed", "mode", "orientation")
-                  if getattr(self, k) != getattr(defaults, k)]  # fmt: skip
+                  if getattr(self, k) != DEFAULTS[k]]  # fmt: skip
         return " ".join(parts + ["smoke"] * self.smoke)
+
+
+#: The protocol's defaults, by field: the one place the command line and sweep files take
+#: theirs from.
+DEFAULTS = {f.name: f.default for f in dataclasses.fields(RailProtocol)
+            if f.default is not dataclasses.MISSING}  # fmt: skip
+#: The method a run fits when none is given.
+DEFAULT_METHOD = "mc-elmap"
 
 
 @dataclass(frozen=True)

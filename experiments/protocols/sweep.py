@@ -40,7 +40,14 @@ from envs.skills import BUILT_IN
 from experiments.cli import MethodSpec, format_value, parse_method_specs
 from experiments.errors import UsageError
 from experiments.protocols.letters import LetterProtocol
-from experiments.protocols.rail import GROUPINGS, MODES, ORIENTATIONS, RailProtocol
+from experiments.protocols.rail import (
+    DEFAULT_METHOD,
+    DEFAULTS,
+    GROUPINGS,
+    MODES,
+    ORIENTATIONS,
+    RailProtocol,
+)
 from mcelmap.baselines import ALL_METHODS
 
 #: The keys of one run and what each must be.
@@ -198,7 +205,7 @@ def _parse_run(raw: dict, path: Path) -> SweepRun:
         skills = tuple(get_skill(s).name for s in skills)
     except UnknownSkillError as exc:
         raise SweepFileError(f"skills: {exc}") from None
-    method_texts = list(_list_of(raw.get("methods", ["mc-elmap"]), "methods", str))
+    method_texts = list(_list_of(raw.get("methods", [DEFAULT_METHOD]), "methods", str))
     method_texts += _grid_specs(raw.get("grid", {}))
     methods = _methods(method_texts, "methods")
     users = _list_of(raw["users"], "users", int, lambda u: u >= 1) if "users" in raw else None
@@ -208,14 +215,15 @@ def _parse_run(raw: dict, path: Path) -> SweepRun:
     for key, allowed in (("mode", MODES), ("orientation", ORIENTATIONS)):
         if key in raw and raw[key] not in allowed:
             raise SweepFileError(f"{key}: expected {KEYS[key]}, got {raw[key]!r}")
-    if not isinstance(raw.get("smoke", False), bool):
+    if not isinstance(raw.get("smoke", DEFAULTS["smoke"]), bool):
         raise SweepFileError(f"smoke: expected true or false, got {raw['smoke']!r}")
     name = raw.get("name", "")
     if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum() and name:
         raise SweepFileError(f"name: expected {KEYS['name']}, got {name!r}")
-    groups = _list_of(raw.get("groups", ["start"]), "groups", str, lambda g: g in GROUPINGS)
-    seeds = _list_of(raw.get("seeds", [0]), "seeds", int, lambda s: 0 <= s < 2**32)
-    mode, smoke = raw.get("mode", "dynamic"), raw.get("smoke", False)
+    groups = _list_of(raw.get("groups", list(DEFAULTS["groupings"])), "groups", str,
+                      lambda g: g in GROUPINGS)  # fmt: skip
+    seeds = _list_of(raw.get("seeds", [DEFAULTS["seed"]]), "seeds", int, lambda s: 0 <= s < 2**32)
+    mode, smoke = raw.get("mode", DEFAULTS["mode"]), raw.get("smoke", DEFAULTS["smoke"])
     if letter is not None:
         if not isinstance(letter, str) or skills != ("write",):
             raise SweepFileError(f"letter: expected {KEYS['letter']} with skills = ['write']")
@@ -225,7 +233,8 @@ def _parse_run(raw: dict, path: Path) -> SweepRun:
         protocols = tuple(
             RailProtocol(skill=skill, methods=methods, groupings=groups, users=users,
                          test_users=test_users, seed=seed, mode=mode,
-                         orientation=raw.get("orientation", "down"), smoke=smoke)
+                         orientation=raw.get("orientation", DEFAULTS["orientation"]),
+                         smoke=smoke)
             for skill in skills for seed in seeds
         )  # fmt: skip
     return SweepRun(name, protocols)

@@ -415,34 +415,29 @@ def reading_section(rows, shapes, methods, settings: dict) -> str:
     return "\n".join(parts) or "No method with the settings these notes are about was run."
 
 
+def _mean_tables(rows: list[dict], shapes: list[str], methods: list[str]) -> tuple[str, str]:
+    """The mean of each metric over the shapes, per method: absolute (with units) and
+    normalised by the worst method's mean (no units); the best of each row in bold."""
+    absolute = _table(["metric", *methods], [
+        [f"{METRIC_NAMES[k]} ({METRIC_UNITS[k]})",
+         *_bold_min(np.nanmean(metric_matrix(rows, shapes, methods, k), axis=0))]
+        for k in ALL_METRICS
+    ])  # fmt: skip
+    normalised = _table(["metric", *methods], [
+        [METRIC_NAMES[k],
+         *_bold_min(normalised_by_worst_method(metric_matrix(rows, shapes, methods, k)),
+                    lambda v: f"{v:.2f}")]
+        for k in ALL_METRICS
+    ])  # fmt: skip
+    return absolute, normalised
+
+
 def protocol_section(folder: Path, protocol: str) -> tuple[str, list[dict], dict]:
     """The README section of one protocol; also its rows and run info."""
     rows = read_rows(folder / "results.csv")
     info = _run_info(folder)
     shapes, methods = _in_order(rows, "shape"), _in_order(rows, "method")
-    absolute = _table(
-        ["metric", *methods],
-        [
-            [
-                f"{METRIC_NAMES[k]} ({METRIC_UNITS[k]})",
-                *_bold_min(np.nanmean(metric_matrix(rows, shapes, methods, k), axis=0)),
-            ]
-            for k in ALL_METRICS
-        ],  # fmt: skip
-    )
-    normalised = _table(
-        ["metric", *methods],
-        [
-            [
-                METRIC_NAMES[k],
-                *_bold_min(
-                    normalised_by_worst_method(metric_matrix(rows, shapes, methods, k)),
-                    lambda v: f"{v:.2f}",
-                ),
-            ]
-            for k in ALL_METRICS
-        ],  # fmt: skip
-    )
+    absolute, normalised = _mean_tables(rows, shapes, methods)
     hyperparameters = fitted_hyperparameters_table(rows, methods)
     failures = [r for r in rows if r["error"]]
     failure_text = (
@@ -564,10 +559,9 @@ def mccb_summary(rows) -> dict:
             "recomputed": recomputed}  # fmt: skip
 
 
-def mccb_section(folder: Path) -> str:
-    rows = read_rows(folder / "results.csv")
-    info = _run_info(folder)
-    summary = mccb_summary(rows)
+def _mccb_table(summary: dict) -> str:
+    """Ours against theirs per shape and metric (means over the demonstrations, the ratio),
+    the weights of each, and the median and overall ratios."""
     shapes, mean, ratio = summary["shapes"], summary["mean"], summary["ratio"]["ours"]
     header = ["shape"]
     for _, _, title in CHECK_METRICS:
@@ -589,6 +583,14 @@ def mccb_section(folder: Path) -> str:
         ours, theirs = np.nanmean(mean["ours"][metric]), np.nanmean(mean["published"][metric])
         overall += [_fmt(ours), _fmt(theirs), f"{ours / theirs:.2f}"]
     body += [median + ["", ""], overall + ["", ""]]
+    return _table(header, body)
+
+
+def mccb_section(folder: Path) -> str:
+    rows = read_rows(folder / "results.csv")
+    info = _run_info(folder)
+    summary = mccb_summary(rows)
+    shapes = summary["shapes"]
     recomputed = ", ".join(
         f"{title.split(' (')[0]} {summary['recomputed'][m]:.1g}" for m, _, title in CHECK_METRICS
     )
@@ -628,7 +630,7 @@ window), Fréchet the discrete one. Our metrics applied to their stored reproduc
 published values to a largest relative difference of {recomputed}{agreement}.
 Per-demonstration values: [`{MCCB_CHECK_DIR}/results.csv`]({MCCB_CHECK_DIR}/results.csv).
 
-{_table(header, body)}
+{_mccb_table(summary)}
 
 Caveats:
 

@@ -98,12 +98,6 @@ def _panel_title(group: str, method: str, placement: int, fits: dict | None = No
     return f"{method}\n{where}"
 
 
-def _pooled_starts(fits: dict, group: str) -> bool:
-    """Whether every model of ``group`` was fitted over all start poses (WRITING)."""
-    starts = {s for (g, _, s, _) in fits if g == group}
-    return bool(starts) and starts == {ALL_STARTS}
-
-
 def _mean(values) -> float:
     values = [float(v) for v in values if v not in ("", None)]
     return float(np.mean(values)) if values else float("nan")
@@ -513,6 +507,73 @@ def terms_text(skill: Skill) -> str:
   simulated time."""
 
 
+def _draw_figures(out: Path, skill: Skill, outcomes: list[EpisodeOutcome], fits: dict) -> list[str]:
+    """The report's figures, drawn into ``out``; their file names."""
+    plot_paths(outcomes, fits, out / "paths.png")
+    plot_signals(outcomes, skill, out / "signals.png", fits)
+    plot_success(outcomes, out / "success.png")
+    figures = ["success.png", "paths.png", "signals.png"]
+    if skill.trace is not None:
+        plot_ink(outcomes, out / "ink.png", fits)
+        figures.append("ink.png")
+    return figures
+
+
+def _fit_rows(fits: dict) -> list[dict]:
+    """One row per fitted model, in report order."""
+    return [
+        {"group": g, "method": m, "placement": c, "start pose": s,
+         "demonstrations": len(v.train), "fit seconds": f"{v.seconds:.3f}",
+         **fit_table_cells(fit_summary(v.model)), "EM iterations": _em_text(v.model)}
+        for (g, c, s, m), v in sorted(fits.items(), key=lambda kv: (_group_rank(kv[0][0]),
+                                                                    kv[0][3], *kv[0][1:3]))
+    ]  # fmt: skip
+
+
+def _failure_text(outcomes: list[EpisodeOutcome]) -> str:
+    """A line per episode that stopped, crashed or was invalid, with the reason ("None.")."""
+    failures = sorted(
+        (o.row for o in outcomes if o.row["reason"] or _invalid_text(o.row)),
+        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["placement"], r["test_user"],
+                       r["demo"]),
+    )  # fmt: skip
+    lines = [
+        f"- {r['method']}, {GROUP_TITLES.get(_row_group(r), '') or 'model'} "
+        f"(placement {r['placement']}, start group {r.get('start_group', 'all')}), user "
+        f"{r['test_user']} demo {r['demo']}: "
+        + "; ".join(t for t in (r["reason"], _invalid_text(r)) if t)
+        for r in failures
+    ]
+    return "\n".join(lines) if lines else "None."
+
+
+def _run_text(run: RunFacts, outcomes: list[EpisodeOutcome]) -> str:
+    """How the report's rows were made: the command, counts, time and what is left out."""
+    earlier = (f", {len(outcomes) - run.ran} of them from earlier runs of the same code in this "
+               "folder") if run.ran < len(outcomes) else ""  # fmt: skip
+    kept = (f" results.csv also keeps {run.other_versions} rows of other code versions (column "
+            "`code_version`), not shown here.") if run.other_versions else ""  # fmt: skip
+    missing = sum(1 for o in outcomes if not len(o.path))
+    unplotted = (f" The figures leave out {missing} episodes whose plot data this folder does "
+                 "not keep (`.episodes/` is not committed): rerun with `--force` to draw them."
+                 ) if missing else ""  # fmt: skip
+    return (f"Rebuilt by `{run.command}`: {len(outcomes)} episodes{earlier}; {run.ran} run in "
+            f"{run.elapsed:.0f} s\nwall time, {run.jobs} processes, {run.mode} simulation; "
+            f"provenance (versions, machine,\ndate) in `run.json`.{kept}{unplotted}")  # fmt: skip
+
+
+def _summaries(outcomes: list[EpisodeOutcome], skill: Skill) -> str:
+    """A summary table per grouping, each under its heading."""
+    by_grouping: dict[str, list[EpisodeOutcome]] = defaultdict(list)
+    for outcome in outcomes:
+        by_grouping[_row_group(outcome.row)].append(outcome)
+    return "\n\n".join(
+        f"### {GROUP_HEADINGS.get(g, g)}\n\n"
+        + markdown_table(summary_rows(by_grouping[g], skill, with_group=False))
+        for g in sorted(by_grouping, key=_group_rank)
+    )
+
+
 def write_report(
     out: Path, skill: Skill | str, outcomes: list[EpisodeOutcome], fits: dict, run: RunFacts
 ) -> None:
@@ -521,73 +582,14 @@ def write_report(
     spec): :class:`experiments.protocols.rail.FitRecord`); ``run`` says how they were made."""
     skill = get_skill(skill)
     outcomes = label_settings(outcomes)
-    ran = run.ran
-    missing_series = sum(1 for o in outcomes if not len(o.path))
-    figures = ["success.png", "paths.png", "signals.png"]
-    plot_paths(outcomes, fits, out / "paths.png")
-    plot_signals(outcomes, skill, out / "signals.png", fits)
-    plot_success(outcomes, out / "success.png")
-    if skill.trace is not None:
-        plot_ink(outcomes, out / "ink.png", fits)
-        figures.append("ink.png")
-    fit_rows = [
-        {"group": g, "method": m, "placement": c, "start pose": s,
-         "demonstrations": len(v.train), "fit seconds": f"{v.seconds:.3f}",
-         **fit_table_cells(fit_summary(v.model)), "EM iterations": _em_text(v.model)}
-        for (g, c, s, m), v in sorted(fits.items(), key=lambda kv: (_group_rank(kv[0][0]),
-                                                                    kv[0][3], *kv[0][1:3]))
-    ]  # fmt: skip
-    failures = sorted(
-        (o.row for o in outcomes if o.row["reason"] or _invalid_text(o.row)),
-        key=lambda r: (_group_rank(_row_group(r)), r["method"], r["placement"], r["test_user"],
-                       r["demo"]),
-    )  # fmt: skip
-    failure_text = (
-        "\n".join(
-            f"- {r['method']}, {GROUP_TITLES.get(_row_group(r), '') or 'model'} "
-            f"(placement {r['placement']}, start group {r.get('start_group', 'all')}), user "
-            f"{r['test_user']} demo {r['demo']}: "
-            + "; ".join(t for t in (r["reason"], _invalid_text(r)) if t)
-            for r in failures
-        )
-        if failures
-        else "None."
-    )
-    command = run.command
-    earlier = (
-        f", {len(outcomes) - ran} of them from earlier runs of the same code in this folder"
-        if ran < len(outcomes)
-        else ""
-    )
-    kept = (
-        f" results.csv also keeps {run.other_versions} rows of other code versions (column "
-        "`code_version`), not shown here."
-        if run.other_versions
-        else ""
-    )
-    unplotted = (
-        f" The figures leave out {missing_series} episodes whose plot data this folder does not "
-        "keep (`.episodes/` is not committed): rerun with `--force` to draw them."
-        if missing_series
-        else ""
-    )
+    figures = _draw_figures(out, skill, outcomes, fits)
     record = (
         f"\nRecording: `{run.record}`; open it with `rerun {run.record}`.\n" if run.record else ""
-    )
-    by_grouping: dict[str, list[EpisodeOutcome]] = defaultdict(list)
-    for outcome in outcomes:
-        by_grouping[_row_group(outcome.row)].append(outcome)
-    summaries = "\n\n".join(
-        f"### {GROUP_HEADINGS.get(g, g)}\n\n"
-        + markdown_table(summary_rows(by_grouping[g], skill, with_group=False))
-        for g in sorted(by_grouping, key=_group_rank)
     )
     text = (
         f"""# RAIL {skill.name}
 
-Rebuilt by `{command}`: {len(outcomes)} episodes{earlier}; {ran} run in {run.elapsed:.0f} s
-wall time, {run.jobs} processes, {run.mode} simulation; provenance (versions, machine,
-date) in `run.json`.{kept}{unplotted}
+{_run_text(run, outcomes)}
 
 Each method is fitted per training group to the demonstrations of the training users; each
 episode reproduces one test demonstration from its start to its end (the paper's constraints),
@@ -612,7 +614,7 @@ Successful episodes per method, the groupings side by side.
 
 ## Summary
 
-{summaries}
+{_summaries(outcomes, skill)}
 
 ## Methods
 
@@ -620,13 +622,13 @@ Successful episodes per method, the groupings side by side.
 
 ## Fits
 
-{markdown_table(fit_rows)}
+{markdown_table(_fit_rows(fits))}
 
 ## Failures
 
 Episodes that stopped, crashed or were invalid, with the reason.
 
-{failure_text}
+{_failure_text(outcomes)}
 
 ## Figures
 

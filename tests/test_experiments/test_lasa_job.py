@@ -49,3 +49,18 @@ def test_bad_flags_are_reported(capsys):
     assert _exit_status(lasa.main, ["--methods", "mc-elmap,best"]) == 2
     err = capsys.readouterr().err
     assert "--methods" in err and "best" in err and err.count("\n") == 1
+
+
+@pytest.mark.slow
+def test_lasa_on_ray_gives_the_rows_of_the_process_pool(tmp_path):
+    """The LASA job runs through the run layer on either executor, with the same rows."""
+    argv = ["--shapes", "NShape", "--methods", "cartesian,dmp", "--jobs", "2"]
+    assert lasa.main([*argv, "--out", str(tmp_path / "local")]) == 0
+    assert lasa.main([*argv, "--executor", "ray", "--out", str(tmp_path / "ray")]) == 0
+    timing = {"fit_seconds", "reproduce_seconds"}
+
+    def rows(folder):
+        with open(folder / "paper" / "results.csv", newline="") as handle:
+            return [{k: v for k, v in r.items() if k not in timing} for r in csv.DictReader(handle)]
+
+    assert rows(tmp_path / "local") == rows(tmp_path / "ray") and len(rows(tmp_path / "ray")) == 2

@@ -1,5 +1,5 @@
-"""experiments.running.run: the run layer's guarantees, once, against the Run object itself (the
-jobs' end-to-end runs in tests/test_experiments/test_faults.py check that each job goes through it)."""
+"""experiments.running.run: the run layer's guarantees, once, against the Run object itself
+(the jobs' end-to-end runs in tests/test_experiments/test_job_faults.py check each job uses it)."""
 
 from __future__ import annotations
 

@@ -91,7 +91,7 @@ def test_a_failing_video_never_stops_the_episode(scene, tmp_path):
 
 
 def test_a_video_embedded_in_a_recording(tmp_path):
-    from test_recording import make_episode
+    from test_recorder import make_episode
 
     writer = Mp4Writer(tmp_path / "clip.mp4", width=64, height=48)
     for k in range(12):
@@ -128,14 +128,16 @@ def test_a_press_episode_renders_to_thirty_frames_a_second_and_the_same_result(t
     """A RAIL press episode with --video: the MP4 has a frame every 1/30 s of the episode,
     640x360, and the episode's results are those of the run without video."""
     from experiments import rail
+    from experiments.protocols import rail as protocol_rail
+    from experiments.recording import selection
     from experiments.running.episodes import run_spec
 
-    options = rail.parse_options(["--skill", "press", "--users", "1", "--config", "0",
-                                  "--out", str(tmp_path / "out"), "--record",
-                                  str(tmp_path / "r.rrd"), "--video", str(tmp_path / "v"),
-                                  "--record-episodes", "0"])  # fmt: skip
+    argv = ["--skill", "press", "--users", "1", "--placement", "0", "--out", str(tmp_path / "out"),
+            "--record", str(tmp_path / "r.rrd"), "--video", str(tmp_path / "v"),
+            "--record-episodes", "0"]  # fmt: skip
+    protocol, options = rail.parse_options(argv)
     demos = rail_data.load_skill(DATA, "PRESSING", users=[1])
-    specs, _ = rail.plan_episodes(options, demos)
+    specs = selection.select(options, protocol_rail.plan(protocol, demos)[0])
     spec = specs[0]
     assert spec.record and spec.video and not any(s.record or s.video for s in specs[1:])
     with_video = run_spec(spec)
