@@ -1,4 +1,5 @@
-"""Shared fixtures: LASA demonstrations and small random problems."""
+"""Shared fixtures: LASA demonstrations and small random problems; the RAIL data found once
+(:mod:`data_dirs`) and exported as ``$MCELMAP_RAIL_DIR`` for every job a test runs."""
 
 from __future__ import annotations
 
@@ -9,8 +10,13 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+from data_dirs import RAIL_DIR  # noqa: E402
 
+from experiments.data.rail import ENV_VAR  # noqa: E402
 from mcelmap.lasa import load_shape  # noqa: E402
+
+if RAIL_DIR is not None:
+    os.environ[ENV_VAR] = str(RAIL_DIR)
 
 
 @pytest.fixture(scope="session")

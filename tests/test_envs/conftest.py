@@ -1,6 +1,7 @@
 """Shared helpers of the tests of envs: headless MuJoCo and a tiny RAIL reader.
 
-RAIL data is read from ``$MCELMAP_RAIL_DIR``, default ``<repo>/../shared/data/rail``.
+RAIL data: where :mod:`data_dirs` found it (``tests/conftest.py`` exports it as
+``$MCELMAP_RAIL_DIR``).
 """
 
 import os
@@ -8,13 +9,14 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+import data_dirs
 import numpy as np
 import pytest
 import scipy.io
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-RAIL_DIR = Path(os.environ.get("MCELMAP_RAIL_DIR", Path(__file__).parents[3] / "shared/data/rail"))
+RAIL_DIR = data_dirs.RAIL_DIR or Path("no RAIL data")
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,8 @@ class Demo:
 @cache
 def load_user(skill: str, user: int) -> tuple[Demo, ...]:
     """All demonstrations of ``user`` for ``skill`` (e.g. "PRESSING")."""
+    if data_dirs.RAIL_DIR is None:
+        pytest.skip(data_dirs.WHY_NO_DATA)
     path = RAIL_DIR / skill / f"{user}.mat"
     if not path.is_file():
         raise FileNotFoundError(

@@ -5,12 +5,12 @@ tests/test_mcelmap/test_baselines.py.)"""
 
 import csv
 import json
-import os
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from data_dirs import RAIL_DIR, needs_rail_data
 
 from experiments import rail
 from experiments.cli import MethodSpec, format_value, parse_method_specs, parse_value
@@ -24,8 +24,8 @@ from mcelmap.baselines import ALL_METHODS
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+DATA = RAIL_DIR or Path("no RAIL data")
+needs_data = needs_rail_data
 
 
 # ------------------------------------------------------------------ the --method grammar

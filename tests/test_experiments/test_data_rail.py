@@ -11,13 +11,13 @@ import dataclasses
 import hashlib
 import http.server
 import logging
-import os
 import re
 import socket
 import threading
 import urllib.parse
 from pathlib import Path
 
+import data_dirs
 import numpy as np
 import pytest
 import scipy.io
@@ -25,9 +25,7 @@ import scipy.io
 from experiments.data import rail
 from experiments.data.download import parse_sha256sums, part_path
 
-REAL_DATA_DIR = Path(
-    os.environ.get(rail.ENV_VAR) or Path(__file__).resolve().parents[3] / "shared" / "data" / "rail"
-)
+REAL_DATA_DIR = data_dirs.RAIL_DIR or Path("no RAIL data")
 PAPER_USERS = range(1, 9)
 DEMOS_PER_USER = {"PRESSING": 6, "PUSHING": 6, "REACHING": 6, "WRITING": 3}
 
@@ -39,7 +37,7 @@ DEMOS_PER_USER = {"PRESSING": 6, "PUSHING": 6, "REACHING": 6, "WRITING": 3}
 @pytest.fixture(scope="module")
 def real_dir() -> Path:
     if not REAL_DATA_DIR.is_dir():
-        pytest.skip(f"no RAIL data at {REAL_DATA_DIR} (set {rail.ENV_VAR} to a copy)")
+        pytest.skip(data_dirs.WHY_NO_DATA)
     return REAL_DATA_DIR
 
 

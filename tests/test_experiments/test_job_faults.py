@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from data_dirs import RAIL_DIR, needs_rail_data
 
 from experiments import lasa, rail
 from experiments.cli import parse_method_specs
@@ -39,8 +40,8 @@ from experiments.running.executor import run_tasks
 from experiments.running.outputs import RUNS_DIR
 from experiments.running.results import ResultsTable
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+DATA = RAIL_DIR or Path("no RAIL data")
+needs_data = needs_rail_data
 
 
 def _read_rows(path: Path) -> list[dict]:

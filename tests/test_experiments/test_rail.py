@@ -2,12 +2,12 @@
 a recording."""
 
 import csv
-import os
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from data_dirs import RAIL_DIR, needs_rail_data
 from rerun.chunk import RrdReader
 
 from experiments import rail
@@ -21,8 +21,8 @@ from experiments.running.episode_row import result_columns
 # (as the experiments' fits do): the ConvergenceWarning that says so is expected here.
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+DATA = RAIL_DIR or Path("no RAIL data")
+needs_data = needs_rail_data
 
 
 @pytest.mark.parametrize(

@@ -3,20 +3,19 @@ outside ``envs`` (:mod:`hover_skill`, one file) running through the RAIL job and
 (the registry and the Skill type themselves: tests/test_envs/test_skill_registry.py)."""
 
 import csv
-import os
 from pathlib import Path
 
 import pytest
+from data_dirs import RAIL_DIR, needs_rail_data
 
 from experiments import rail
-from experiments.data import rail as rail_data
 from experiments.protocols.rail import SMOKE_EPISODES
 from experiments.running.episode_row import BASE_COLUMNS, EpisodeRow, result_columns
 from experiments.running.results import ResultsTable
 
 ROOT = Path(__file__).parents[2]
-DATA = Path(os.environ.get(rail_data.ENV_VAR, ROOT.parent / "shared/data/rail"))
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+DATA = RAIL_DIR or Path("no RAIL data")
+needs_data = needs_rail_data
 BUILT_IN = ("press", "push", "reach", "write")
 
 

@@ -2,7 +2,6 @@
 per skill, resuming after an interrupt, and Ray giving the process pool's rows."""
 
 import csv
-import os
 import signal
 import subprocess
 import sys
@@ -10,16 +9,16 @@ import time
 from pathlib import Path
 
 import pytest
+from data_dirs import RAIL_DIR, needs_rail_data
 
 from experiments import sweep
-from experiments.data import rail as rail_data
 from experiments.running.episode_row import result_columns
 
 pytestmark = pytest.mark.filterwarnings("ignore::mcelmap.ConvergenceWarning")
 
 ROOT = Path(__file__).parents[2]
-DATA = Path(os.environ.get(rail_data.ENV_VAR, ROOT.parent / "shared/data/rail"))
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+DATA = RAIL_DIR or Path("no RAIL data")
+needs_data = needs_rail_data
 #: Columns that differ between two runs of the same episodes.
 TIMING = {"fit_seconds", "episode_seconds"}
 

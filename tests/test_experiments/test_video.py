@@ -1,13 +1,13 @@
 """experiments.recording.video: MP4s of episodes (PyAV), rendered in the worker, embedded."""
 
 import dataclasses
-import os
 from pathlib import Path
 
 import av
 import mujoco
 import numpy as np
 import pytest
+from data_dirs import RAIL_DIR, needs_rail_data
 from rerun.chunk import RrdReader
 
 from envs import compile_task, make_task
@@ -15,8 +15,8 @@ from experiments.data import rail as rail_data
 from experiments.recording.recorder import FRAME_TIMELINE, TIMELINE, RunRecorder, VideoFile
 from experiments.recording.video import FPS, HEIGHT, WIDTH, Mp4Writer, VideoRecorder
 
-DATA = Path(os.environ.get(rail_data.ENV_VAR, Path(__file__).parents[3] / "shared/data/rail"))
-needs_data = pytest.mark.skipif(not DATA.is_dir(), reason=f"no RAIL data at {DATA}")
+DATA = RAIL_DIR or Path("no RAIL data")
+needs_data = needs_rail_data
 
 
 def decode(path) -> tuple[list[np.ndarray], list[float], float]:

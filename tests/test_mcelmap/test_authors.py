@@ -9,9 +9,9 @@ with them. The data checks compare with the outputs of their code recorded in
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
+import data_dirs
 import numpy as np
 import pytest
 from synthetic import random_demos
@@ -20,7 +20,7 @@ from mcelmap import ConfigurationError, Constraint, MCElmapError, NotFittedError
 from mcelmap.authors import AuthorsIterationRecord, AuthorsMCElmap, douglas_peucker_points
 from mcelmap.lasa import paper_constraints
 
-RAIL_DIR = Path(os.environ.get("MCELMAP_RAIL_DIR", "/work/shared/data/rail"))
+RAIL_DIR = data_dirs.RAIL_DIR or Path("no RAIL data")
 
 
 # ------------------------------------------------------------------ literal transcriptions
@@ -306,7 +306,7 @@ def _first_cap(obj: np.ndarray) -> tuple[np.ndarray, float]:
 @pytest.fixture(scope="module")
 def pressing():
     if not RAIL_DIR.is_dir():
-        pytest.skip(f"RAIL data directory {RAIL_DIR} not found (set MCELMAP_RAIL_DIR)")
+        pytest.skip(data_dirs.WHY_NO_DATA)
     from experiments.data.rail import load_skill
 
     demos = load_skill(RAIL_DIR, "PRESSING", users=[1, 2, 3, 4, 5, 6])
