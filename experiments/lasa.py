@@ -57,7 +57,7 @@ from experiments.protocols.lasa import (
     run_shape,
 )
 from experiments.reporting.lasa import MCCB_CHECK_DIR, plot_protocol, plot_ratios, write_index
-from experiments.running.code_version import code_version
+from experiments.running.code_version import code_version, plugin_modules
 from experiments.running.executor import Executor
 from experiments.running.files import write_csv_atomically
 from experiments.running.outputs import check_output_dir, run_folder
@@ -94,10 +94,9 @@ def method_settings(name: str) -> dict:
 
 
 
-def _score_shape(item: tuple[str, tuple[str, ...], str]) -> list[dict]:
+def _score_shape(item: tuple[str, tuple[str, ...], str, str]) -> list[dict]:
     """The rows of one shape's methods (run in a worker)."""
-    shape, methods, protocol = item
-    version = code_version()
+    shape, methods, protocol, version = item
     return [{**row, "code_version": version} for row in run_shape(shape, methods, protocol)]
 
 
@@ -129,10 +128,10 @@ def default_out(args: argparse.Namespace, part: str) -> Path:
     return run_folder("lasa", f"{part} {described}{' quick' * args.quick}")
 
 
-def _crash_rows(item: tuple[str, tuple[str, ...], str], reason: str) -> list[dict]:
+def _crash_rows(item: tuple[str, tuple[str, ...], str, str], reason: str) -> list[dict]:
     """The rows of a shape whose worker crashed: one per method, ``crashed`` with the reason."""
-    shape, methods, protocol = item
-    return [{"protocol": protocol, "shape": shape, "method": method, "code_version": code_version(),
+    shape, methods, protocol, version = item
+    return [{"protocol": protocol, "shape": shape, "method": method, "code_version": version,
              "crashed": True, "error": crash_reason(reason)} for method in methods]  # fmt: skip
 
 
@@ -149,21 +148,21 @@ def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
     table = ResultsTable(folder / "results.csv", COLUMNS, KEY_COLUMNS, is_crash=is_crash)
     order = {s: i for i, s in enumerate(PAPER_SHAPES)}
     ranks = {m: i for i, m in enumerate(ALL_METHODS)}
-    version = code_version()
+    version = code_version(plugin_modules(methods))
 
     def row_order(row: dict) -> tuple:
         return (row["code_version"] != version, order.get(row["shape"], len(order)),
                 ranks.get(row["method"], len(ranks)), row["code_version"])  # fmt: skip
 
     run = Run(table, row_order, command_line("lasa", [*args.argv, "--out", str(args.out)]),
-              "shapes", args.force, args.drop_other_versions)  # fmt: skip
+              "shapes", args.force, args.drop_other_versions, (version,))  # fmt: skip
     keys = [(args.protocol, shape, m, version) for shape in shapes for m in methods]
     todo = set(run.pending(keys))
     items = []
     for s, shape in enumerate(shapes):
         pending = tuple(m for k, m in enumerate(methods) if s * len(methods) + k in todo)
         if pending:
-            items.append((shape, pending, args.protocol))
+            items.append((shape, pending, args.protocol, version))
     failures: list[dict] = []
 
     def finished(_index: int, shape_rows: list[dict]) -> None:

@@ -88,7 +88,7 @@ def run_job(protocol: RailProtocol, options: RunOptions) -> int:
     table = ResultsTable(options.out / "results.csv", result_columns(protocol.skill), KEY_COLUMNS,
                          is_crash=is_crash)  # fmt: skip
     run = Run(table, protocol_rail.result_order, resume_command(options), "episodes",
-              options.force, options.drop_other_versions)  # fmt: skip
+              options.force, options.drop_other_versions, (protocol.code_version,))  # fmt: skip
     keys = [table.key(spec.identity()) for spec in specs]
     todo = run.pending(keys)
     with RunCapture(options, f"mcelmap-rail-{protocol.skill}",

@@ -106,7 +106,8 @@ def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool,
     planned = time.perf_counter() - started
     table = ResultsTable(sweep.out / "results.csv", sweep_columns(rail_protocols), KEY_COLUMNS,
                          is_crash=is_crash)  # fmt: skip
-    run = Run(table, sweep_order, command_line("sweep", argv), "episodes", force)
+    run = Run(table, sweep_order, command_line("sweep", argv), "episodes", force,
+              versions={p.code_version for p in rail_protocols})
     keys = [table.key(spec.identity()) for spec in specs]
     todo = run.pending(keys)
     print(f"{len(specs)} episodes planned in {planned:.1f} s ({len(specs) - len(todo)} already "

@@ -37,7 +37,7 @@ from experiments.protocols.rail import DEFAULTS, MODES, N_NODES
 from experiments.recording import selection
 from experiments.recording.capture import RunCapture
 from experiments.reporting.letters import number, write_letter_report
-from experiments.running.code_version import code_version
+from experiments.running.code_version import code_version, plugin_modules
 from experiments.running.episode_row import KEY_COLUMNS, result_columns
 from experiments.running.episodes import (
     EpisodeOutcome,
@@ -126,6 +126,11 @@ class LetterProtocol:
         return cls(letter, tuple(methods), seed, mode, smoke)
 
     @property
+    def code_version(self) -> str:
+        """The code version of this protocol's rows (its plug-in methods included)."""
+        return code_version(plugin_modules([m.name for m in self.methods]))
+
+    @property
     def skill(self) -> str:
         return "write"
 
@@ -157,7 +162,7 @@ def plan(protocol: LetterProtocol) -> tuple[list[EpisodeSpec], list[np.ndarray]]
                 start_pose=0, path=path, obj=BOARD_POSE, demo_times=(times,), quats=None,
                 demonstration=demos[0], mode=protocol.mode, smoke=protocol.smoke,
                 record=False, fit_seconds=time.perf_counter() - started, seed=protocol.seed,
-                code_version=code_version(),
+                code_version=protocol.code_version,
             )
         )  # fmt: skip
     return specs, demos
@@ -180,7 +185,7 @@ def run_letter(
         return ranks.get(row["method"], len(ranks)), row["method"], row["code_version"]
 
     run = Run(table, order, command_line("rail", argv), "episodes", options.force,
-              options.drop_other_versions)  # fmt: skip
+              options.drop_other_versions, (protocol.code_version,))  # fmt: skip
     keys = [table.key({"letter": protocol.letter, **spec.identity()}) for spec in specs]
     todo = run.pending(keys)
 

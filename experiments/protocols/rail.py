@@ -39,7 +39,7 @@ from envs.config import MODES
 from experiments.cli import MethodSpec
 from experiments.data.rail import Demonstration
 from experiments.errors import UsageError
-from experiments.running.code_version import code_version
+from experiments.running.code_version import code_version, plugin_modules
 from experiments.running.episodes import EpisodeSpec
 from mcelmap import Constraint
 from mcelmap.baselines import PathMethod, make_method
@@ -87,6 +87,12 @@ class RailProtocol:
             bad = [v for v in value if v not in allowed]
             if bad or not value:
                 raise ValueError(f"{name}: {bad or value!r} not of {', '.join(allowed)}")
+
+    @property
+    def code_version(self) -> str:
+        """The code version of this protocol's rows: this package's and its plug-ins'
+        (:func:`experiments.running.code_version.code_version`)."""
+        return code_version(plugin_modules([m.name for m in self.methods], get_skill(self.skill)))
 
     @property
     def loaded_users(self) -> list[int] | None:
@@ -243,7 +249,7 @@ def _episode(
         start_group=fit.start_group,
         params=fit.method.params_json,
         orientation=protocol.orientation,
-        code_version=code_version(),
+        code_version=protocol.code_version,
     )
 
 

@@ -23,7 +23,7 @@ from __future__ import annotations
 import csv
 import io
 import logging
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
 from pathlib import Path
 
 from experiments.running.files import write_csv_atomically
@@ -140,11 +140,12 @@ class ResultsTable:
             self._handle.flush()
         return cells
 
-    def drop_other_versions(self, version: str, column: str = "code_version") -> int:
-        """Remove the rows whose ``column`` is not ``version`` (asked for explicitly, e.g. by
-        ``--drop-other-versions`` after a full rerun), and the columns of an older job that no
-        row left fills; how many rows were removed."""
-        stale = [key for key, row in self._rows.items() if row.get(column, "") != version]
+    def drop_other_versions(self, versions: Collection[str], column: str = "code_version") -> int:
+        """Remove the rows whose ``column`` is none of ``versions`` (asked for explicitly, e.g.
+        by ``--drop-other-versions`` after a full rerun), and the columns of an older job that
+        no row left fills; how many rows were removed."""
+        versions = {versions} if isinstance(versions, str) else set(versions)
+        stale = [key for key, row in self._rows.items() if row.get(column, "") not in versions]
         for key in stale:
             del self._rows[key]
         # An older job's columns go with the last row that filled them.

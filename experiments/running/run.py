@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,6 +92,9 @@ class Run:
         noun: what the items are, in messages ("episodes", "shapes").
         force: rerun items whose rows are done.
         drop_other_versions: remove the rows of other code versions when finishing.
+        versions: the code versions of the rows this run makes (default: this package's,
+            :func:`experiments.running.code_version.code_version`; each protocol with plug-ins
+            has its own, and a sweep's protocols may differ).
     """
 
     def __init__(
@@ -102,6 +105,7 @@ class Run:
         noun: str = "episodes",
         force: bool = False,
         drop_other_versions: bool = False,
+        versions: Collection[str] = (),
     ) -> None:
         self.table = table
         self.order = order
@@ -109,7 +113,7 @@ class Run:
         self.noun = noun
         self.force = force
         self.drop_other_versions = drop_other_versions
-        self.version = code_version()
+        self.versions = frozenset(versions) or frozenset({code_version()})
         #: How many items :meth:`execute` ran, and the wall time it took (s).
         self.ran = 0
         self.seconds = 0.0
@@ -124,7 +128,7 @@ class Run:
         if len(todo) < len(keys):
             log.warning("%d of %d %s are already in %s (same code, %s): skipped (--force reruns "
                         "them)", len(keys) - len(todo), len(keys), self.noun, self.table.path,
-                        self.version)  # fmt: skip
+                        ", ".join(sorted(self.versions)))  # fmt: skip
         return todo
 
     def execute(
@@ -158,7 +162,7 @@ class Run:
     def finish(self) -> list[dict[str, str]]:
         """Drop other versions if asked, save in order; the rows of this code, in order."""
         if self.drop_other_versions:
-            dropped = self.table.drop_other_versions(self.version)
+            dropped = self.table.drop_other_versions(self.versions)
             log.warning("dropped %d rows of other code versions from %s", dropped,
                         self.table.path)  # fmt: skip
         self.table.save(self.order)
@@ -166,7 +170,7 @@ class Run:
 
     def current_rows(self) -> list[dict[str, str]]:
         """The table's rows made by this code version."""
-        return [row for row in self.table.rows if row.get("code_version") == self.version]
+        return [row for row in self.table.rows if row.get("code_version") in self.versions]
 
     @property
     def other_versions(self) -> int:

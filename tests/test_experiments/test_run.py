@@ -8,12 +8,14 @@ import json
 
 import pytest
 
+from experiments.running.code_version import code_version
 from experiments.running.executor import Interrupted
 from experiments.running.results import ResultsTable
 from experiments.running.run import Run, RunInterrupted, crash_reason, is_crash
 
 COLUMNS = ("item", "code_version", "value", "crashed", "reason")
 KEYS = ("item", "code_version")
+VERSION = code_version()
 
 
 def _table(tmp_path) -> ResultsTable:
@@ -49,10 +51,10 @@ def _rows(path) -> list[dict]:
 
 def _go(run: Run, tasks, results, interrupt_after=None):
     def finished(_i, value):
-        run.table.add({"item": value[0], "code_version": run.version, "value": value[1]})
+        run.table.add({"item": value[0], "code_version": VERSION, "value": value[1]})
 
     def crashed(i, reason):
-        run.table.add({"item": tasks[i], "code_version": run.version, "crashed": True,
+        run.table.add({"item": tasks[i], "code_version": VERSION, "crashed": True,
                        "reason": crash_reason(reason)})  # fmt: skip
 
     run.execute(lambda t: t, tasks, _executor(results, interrupt_after), "test", finished, crashed)
@@ -73,7 +75,7 @@ def test_a_rerun_skips_finished_rows_reruns_crashes_and_force_reruns_all(tmp_pat
     _go(first, [1, 2], {1: (1, "a"), 2: RuntimeError("boom")})
     first.finish()
     again = _run(tmp_path)
-    keys = [again.table.key({"item": i, "code_version": again.version}) for i in (1, 2, 3)]
+    keys = [again.table.key({"item": i, "code_version": VERSION}) for i in (1, 2, 3)]
     assert again.pending(keys) == [1, 2]  # item 1 is done; the crash and the new item run
     assert "1 of 3 items are already in" in caplog.text
     assert _run(tmp_path, force=True).pending(keys) == [0, 1, 2]
@@ -96,11 +98,11 @@ def test_rows_of_other_code_are_kept_unless_dropped_and_never_reported(tmp_path)
         table.add({"item": 1, "code_version": "older", "value": "x"})
     run = _run(tmp_path)
     _go(run, [1], {1: (1, "a")})
-    assert [r["code_version"] for r in run.finish()] == [run.version]
+    assert [r["code_version"] for r in run.finish()] == [VERSION]
     assert run.other_versions == 1 and len(_rows(tmp_path / "results.csv")) == 2
     dropping = _run(tmp_path, drop_other_versions=True)
     dropping.finish()
-    assert [r["code_version"] for r in _rows(tmp_path / "results.csv")] == [run.version]
+    assert [r["code_version"] for r in _rows(tmp_path / "results.csv")] == [VERSION]
 
 
 def test_an_older_jobs_column_goes_with_its_last_row(tmp_path):
