@@ -58,7 +58,12 @@ from experiments.recording import selection
 from experiments.recording.capture import RunCapture
 from experiments.reporting.rail import RunFacts, summary_table, write_report
 from experiments.running.episode_row import KEY_COLUMNS, result_columns
-from experiments.running.episodes import load_outcome, plot_data_path, run_episodes
+from experiments.running.episodes import (
+    load_outcome,
+    pending_episodes,
+    plot_data_path,
+    run_episodes,
+)
 from experiments.running.executor import local_executor
 from experiments.running.outputs import check_output_dir, check_output_file, run_folder
 from experiments.running.provenance import command_line
@@ -90,7 +95,7 @@ def run_job(protocol: RailProtocol, options: RunOptions) -> int:
     run = Run(table, protocol_rail.result_order, resume_command(options), "episodes",
               options.force, options.drop_other_versions, (protocol.code_version,))  # fmt: skip
     keys = [table.key(spec.identity()) for spec in specs]
-    todo = run.pending(keys)
+    todo = pending_episodes(run, keys, options.out)
     with RunCapture(options, f"mcelmap-rail-{protocol.skill}",
                             any(specs[i].record for i in todo)) as capture:  # fmt: skip
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,

@@ -1,7 +1,15 @@
 """Rebuild everything under ``reports/``: every full run, in order.
 
-``python -m experiments.rebuild [--data-dir DIR] [--jobs N] [--only rail,lasa,bench,quickstart]
-[--force]``
+``python -m experiments.rebuild [--data-dir DIR] [--mccb-dir DIR] [--jobs N]
+[--only rail,lasa,bench,quickstart] [--force]``
+
+The data every step needs are found first, as absolute paths, and given to each step: the
+RAIL demonstrations (``--data-dir``, else ``$MCELMAP_RAIL_DIR``, else the download cache,
+fetched if empty) and MCCB's published results (``--mccb-dir``, else ``$MCELMAP_MCCB_DIR``,
+else ``../shared/data/mccb``); a missing one is one line before any step runs. From a fresh
+clone the RAIL episodes are run again even though their rows are committed: the figures need
+their plot data, which git does not keep. What a rebuild reproduces of each committed file:
+``tests/test_experiments/test_rebuild.py``.
 
 Only full runs write to ``reports/`` (:mod:`experiments.running.outputs`); this is the one command
 that runs them all. Each step is resumable like the job it runs: a step interrupted or
@@ -20,8 +28,10 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 from experiments.cli import HelpFormatter
+from experiments.data import mccb_reference
 from experiments.data import rail as rail_data
 from experiments.protocols import benchmark
 from experiments.running.executor import INTERRUPT_EXIT_STATUS
@@ -42,6 +52,7 @@ def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     # A rebuild makes reports/ the current code's: rows of older code are dropped (git has them).
     force = ["--force"] * args.force + ["--drop-other-versions"]
     data = ["--data-dir", str(args.data_dir)] if args.data_dir else []
+    mccb = ["--mccb-dir", str(args.mccb_dir)] if args.mccb_dir else []
     # -P: the installed package runs even from a source checkout (no cwd on sys.path).
     python = [sys.executable, "-P", "-m"]
     steps = [
@@ -50,12 +61,23 @@ def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     steps += [
         ("lasa", [*python, "experiments.lasa", *jobs, *force]),
         ("lasa", [*python, "experiments.lasa", "--protocol", "per-demo", *jobs, *force]),
-        ("lasa", [*python, "experiments.lasa", "mccb-check"]),
+        ("lasa", [*python, "experiments.lasa", "mccb-check", *mccb]),
         ("bench", [*python, "experiments.bench", "fit"]),
-        ("bench", [*python, "experiments.bench", "sim"]),
+        ("bench", [*python, "experiments.bench", "sim", *data]),
         ("quickstart", [*python, "experiments.quickstart"]),
     ]
     return [step for step in steps if step[0] in args.only]
+
+
+def find_data(args: argparse.Namespace) -> None:
+    """Find every data set the parts asked for need, before any step runs, as absolute paths
+    (each step gets them, whatever folder it runs in): the RAIL demonstrations (the RAIL jobs
+    and the simulator benchmark; fetched if none is given or cached) and MCCB's published
+    results (the MCCB check). Raises the data's own one-line errors."""
+    if {"rail", "bench"} & set(args.only):
+        args.data_dir = rail_data.find_or_download(args.data_dir).resolve()
+    if "lasa" in args.only:
+        args.mccb_dir = mccb_reference.resolve_reference_dir(args.mccb_dir).resolve()
 
 
 def run_step(command: list[str]) -> int:
@@ -88,6 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--only", default=",".join(PARTS), help=f"comma-separated of: {', '.join(PARTS)}"
     )
+    parser.add_argument("--mccb-dir", type=Path, help="MCCB's published LASA results, for the "
+                        f"MCCB check (default ${mccb_reference.ENV_VAR}, else "
+                        f"{mccb_reference.DEFAULT_DIR})")  # fmt: skip
     parser.add_argument("--force", action="store_true", help="rerun what is already done")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     args.only = tuple(p.strip() for p in args.only.split(",") if p.strip())
@@ -97,6 +122,11 @@ def main(argv: list[str] | None = None) -> int:
                      f"{', '.join(PARTS)}")  # fmt: skip
     if args.jobs < 1:
         parser.error("--jobs must be >= 1")
+    try:
+        find_data(args)
+    except (rail_data.RailDataError, mccb_reference.ReferenceNotFoundError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     failed = []
     for _part, command in plan(args):
         shown = shlex.join(["python", *command[2:]])

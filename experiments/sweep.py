@@ -43,7 +43,13 @@ from experiments.protocols.letters import LetterProtocol, run_letter
 from experiments.protocols.rail import RailProtocol
 from experiments.protocols.sweep import SHIPPED, Sweep, SweepFileError, load_sweep, sweep_file
 from experiments.running.episode_row import BASE_COLUMNS, KEY_COLUMNS
-from experiments.running.episodes import EpisodeSpec, load_outcome, plot_data_path, run_episodes
+from experiments.running.episodes import (
+    EpisodeSpec,
+    load_outcome,
+    pending_episodes,
+    plot_data_path,
+    run_episodes,
+)
 from experiments.running.executor import Executor, run_tasks
 from experiments.running.files import write_text_atomically
 from experiments.running.outputs import check_output_dir
@@ -109,7 +115,7 @@ def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool,
     run = Run(table, sweep_order, command_line("sweep", argv), "episodes", force,
               versions={p.code_version for p in rail_protocols})
     keys = [table.key(spec.identity()) for spec in specs]
-    todo = run.pending(keys)
+    todo = pending_episodes(run, keys, sweep.out)
     print(f"{len(specs)} episodes planned in {planned:.1f} s ({len(specs) - len(todo)} already "
           f"done); running {len(todo)} on {executor_name}", file=sys.stderr)  # fmt: skip
     run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], sweep.out, executor,

@@ -44,6 +44,7 @@ from experiments.running.episodes import (
     EpisodeSpec,
     crash_row,
     load_outcome,
+    pending_episodes,
     plot_data_path,
     run_episodes,
 )
@@ -187,7 +188,7 @@ def run_letter(
     run = Run(table, order, command_line("rail", argv), "episodes", options.force,
               options.drop_other_versions, (protocol.code_version,))  # fmt: skip
     keys = [table.key({"letter": protocol.letter, **spec.identity()}) for spec in specs]
-    todo = run.pending(keys)
+    todo = pending_episodes(run, keys, options.out)
 
     def scored(outcome: EpisodeOutcome) -> dict:
         ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))

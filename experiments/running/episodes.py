@@ -243,6 +243,21 @@ def crash_row(spec: EpisodeSpec, reason: str) -> dict:
                       fit_seconds=spec.fit_seconds).cells()  # fmt: skip
 
 
+def pending_episodes(run: Run, keys: Sequence[tuple[str, ...]], out: Path) -> list[int]:
+    """The indices of the episodes to run: those :meth:`Run.pending` gives, and the finished
+    ones whose plot data this folder does not keep (a fresh clone: ``.episodes/`` is not in
+    git), which are run again so that the figures show every episode (the simulation is
+    deterministic: their rows come out the same on the same kind of machine)."""
+    todo = run.pending(keys)
+    waiting = set(todo)
+    unplotted = [i for i, key in enumerate(keys)
+                 if i not in waiting and not plot_data_path(out, key).exists()]  # fmt: skip
+    if unplotted:
+        log.warning("%d finished episodes have no plot data in %s (it is not kept in git): run "
+                    "again to draw them", len(unplotted), out / PLOT_DATA_DIR)  # fmt: skip
+    return sorted(waiting | set(unplotted))
+
+
 def run_episodes(
     run: Run,
     specs: Sequence[EpisodeSpec],
