@@ -34,7 +34,11 @@ config=None, recorder=None) -> EpisodeResult``
 ``make(skill, placement=0, obj_pose=None, seed=None, *, control="pose", ...)``
     The scene as a ``dm_control.composer.Environment`` any agent can drive: pose or joint
     actions, observations, the skill's reward (:mod:`envs.environment`); ``envs.gym.make``
-    gives a Gymnasium ``Env`` of it.
+    gives a Gymnasium ``Env`` of it.  Its arguments are checked up front (TypeError /
+    ValueError naming the argument; ``time_limit`` at most ``MAX_TIME_LIMIT`` = 600 s); a
+    malformed action (wrong shape or dtype, NaN, inf, outside the spec's bounds, a zero
+    quaternion) raises ValueError at ``step`` and changes nothing; an episode that cannot go
+    on ends with ``env.task.failure`` (and gym's ``info["failure"]``) saying why.
 ``get_skill(name) -> Skill``, ``skill_names()``, ``register(skill)``, ``UnknownSkillError``
     The skills (the registry: :mod:`envs.skills`; the built-in ones in its modules, one each;
     the :class:`Skill` type: :mod:`envs.skills.base`; both re-exported by :mod:`envs.skill`).

@@ -15,6 +15,12 @@ feed-forward).
   episode cannot go on (no QP solution; reference tip more than ``follow_tolerance`` off).
 * :class:`JointController` (action (6,): joint position targets, rad): ``q_ref`` moves
   linearly from the previous target to the new one over the period, ``v_ref`` its slope.
+
+:func:`check_action` is what an environment's step does first (``RailTask.before_step``): an
+action that is not a real, finite array of the controller's shape, within the action spec's
+bounds (pose: a non-zero quaternion too), raises ``ValueError`` naming what was expected,
+before anything of the episode changes (the episode goes on with the next valid action).  A
+well-formed action that the arm cannot reach ends the episode with ``failure`` saying why.
 """
 
 from __future__ import annotations
@@ -62,6 +68,59 @@ class ArmBinding:
         servos = slices[2]
         feed_forward = -model.actuator_biasprm[servos, 2] / model.actuator_gainprm[servos, 0]
         return cls(*slices, feed_forward=feed_forward, range=model.jnt_range[joints].copy())
+
+
+#: What an action of each size is, for the messages of :func:`check_action`.
+ACTION_MEANING = {
+    7: "(7,) tool-tip pose: position x, y, z m (robot base frame) + quaternion x, y, z, w",
+    6: "(6,) joint position targets, rad",
+}
+#: A pose action's quaternion norm must be at least this (it is normalised when it is not
+#: unit norm within ``1e-9``; a unit quaternion is used as given, bit for bit).
+MIN_QUATERNION_NORM = 1e-6
+
+
+def check_action(
+    action, size: int, low: np.ndarray | None = None, high: np.ndarray | None = None
+) -> np.ndarray:
+    """The action as a float64 ``(size,)`` array, or ``ValueError`` naming the action.
+
+    Refused: anything but a real numeric array (bool, complex, object, strings), another shape,
+    NaN or inf, a value outside ``[low, high]`` (the action spec's bounds, when given), and for
+    a pose action (``size == 7``) a quaternion of norm below :data:`MIN_QUATERNION_NORM`.  A pose
+    action's quaternion is normalised when its norm is not 1 within ``1e-9``.
+    """
+    meaning = ACTION_MEANING.get(size, f"({size},) array")
+    expected = f"expected a finite real array {meaning}"
+    try:
+        array = np.asarray(action)
+    except Exception as exc:  # noqa: BLE001  (ragged sequences and the like)
+        raise ValueError(f"action: {expected}; got {type(action).__name__} ({exc})") from None
+    if array.dtype.kind not in "iuf":
+        raise ValueError(f"action: {expected}; got dtype {array.dtype}")
+    if array.shape != (size,):
+        raise ValueError(f"action: {expected}; got shape {array.shape}")
+    array = array.astype(np.float64, copy=True)
+    if not np.isfinite(array).all():
+        raise ValueError(f"action: {expected}; got non-finite values {array.tolist()}")
+    if low is not None and high is not None:
+        outside = (array < low) | (array > high)
+        if outside.any():
+            i = int(np.flatnonzero(outside)[0])
+            raise ValueError(
+                f"action: {expected}, within the action spec's bounds; value {i} is "
+                f"{array[i]!r}, outside [{low[i]!r}, {high[i]!r}]"
+            )
+    if size == 7:
+        norm = float(np.linalg.norm(array[3:]))
+        if not norm >= MIN_QUATERNION_NORM:
+            raise ValueError(
+                f"action: {expected}; the quaternion {array[3:].tolist()} has norm {norm!r} "
+                f"(at least {MIN_QUATERNION_NORM} needed)"
+            )
+        if abs(norm - 1.0) > 1e-9:
+            array[3:] /= norm
+    return array
 
 
 class Controller:

@@ -294,6 +294,14 @@ def run_episode(
     obj_pose = check_pose(obj_pose)
     _check_demo_times(demo_times)
     cfg = config or EpisodeConfig()
+    try:
+        kind = np.asarray(path).dtype
+    except ValueError as exc:  # a ragged sequence
+        return EpisodeResult(skill=skill, mode=mode, reason=f"path: not an (M, 3) array ({exc})")
+    if kind.kind not in "iuf":
+        return EpisodeResult(
+            skill=skill, mode=mode, reason=f"path: must be a real (M, 3) array, got dtype {kind}"
+        )
     if np.ndim(path) != 2 or np.shape(path)[1] != 3:
         return EpisodeResult(
             skill=skill,

@@ -71,22 +71,31 @@ def local_to_world(obj: np.ndarray, local_xy: np.ndarray) -> np.ndarray:
     return np.asarray(obj[:2]) + np.array([c * lx - s * ly, s * lx + c * ly])
 
 
-def check_pose(obj: np.ndarray) -> np.ndarray:
-    """Validated object pose (7,): position m + unit quaternion xyzw.
+def check_pose(obj: np.ndarray, name: str = "object pose") -> np.ndarray:
+    """Validated object pose (7,): position m + unit quaternion xyzw, finite and real.
 
     Accepts RAIL's per-sample (N, 7) form too (the pose does not change during a
-    demonstration) and returns its first row.
+    demonstration) and returns its first row.  ``name``: the argument, for the messages
+    (ValueError).
     """
-    obj = np.asarray(obj, dtype=float)
-    if obj.ndim == 2:
+    try:
+        raw = np.asarray(obj)
+    except Exception as exc:  # noqa: BLE001  (ragged sequences and the like)
+        raise ValueError(f"{name} must be a (7,) array (xyz + xyzw quaternion): {exc}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(
+            f"{name} must be a real (7,) array (xyz + xyzw quaternion), got dtype {raw.dtype}"
+        )
+    obj = np.asarray(raw, dtype=float)
+    if obj.ndim == 2 and len(obj):
         obj = obj[0]
     if obj.shape != (7,):
-        raise ValueError(
-            f"object pose must have shape (7,) (xyz + xyzw quaternion), got {obj.shape}"
-        )
+        raise ValueError(f"{name} must have shape (7,) (xyz + xyzw quaternion), got {obj.shape}")
+    if not np.isfinite(obj).all():
+        raise ValueError(f"{name} must be finite, got {obj.tolist()}")
     norm = np.linalg.norm(obj[3:])
-    if not np.isfinite(obj).all() or abs(norm - 1.0) > 1e-2:
-        raise ValueError(f"object pose quaternion must be unit norm, got norm {norm:.4f}")
+    if abs(norm - 1.0) > 1e-2:
+        raise ValueError(f"{name} quaternion must be unit norm, got norm {norm:.4f}")
     return obj
 
 

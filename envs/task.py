@@ -10,9 +10,12 @@ implements composer's hooks, so the same object is stepped by the episode runner
   ``joint_noise`` drawn from the environment's random state), at rest, servos on it; the
   skill's :meth:`RailTask.prepare_start`; in dynamic mode a hold of ``settle`` s; then the
   controller, the contact monitor and the skill's monitor start.
-* ``before_step``: the action to the controller (:mod:`envs.control`);
-  ``before_substep``: the servo targets of the substep.
+* ``before_step``: the action checked (:func:`envs.control.check_action`: a malformed
+  action raises ``ValueError`` and changes nothing) and handed to the controller
+  (:mod:`envs.control`); ``before_substep``: the servo targets of the substep.
 * ``after_substep``: the instability check, the contacts, the skill's monitor.
+* ``after_step``: in an environment, MuJoCo warnings that made dm_control end the episode as
+  divergent become :attr:`RailTask.failure` ("unstable: ...").
 * ``get_reward``: the skill's score (:meth:`TaskMonitor.reward`, in [0, 1]);
   ``should_terminate_episode``: the episode cannot go on (:attr:`RailTask.failure`).
 
@@ -33,7 +36,7 @@ from dm_control.composer.observation import observable
 from dm_env import specs
 
 from envs.config import EpisodeConfig
-from envs.control import CONTROL_EVENTS, ArmBinding, make_controller
+from envs.control import CONTROL_EVENTS, ArmBinding, check_action, make_controller
 from envs.events import (
     CONTACT_EVENTS,
     ROLE_ARM,
@@ -62,6 +65,7 @@ UNSTABLE = EventKind("unstable")
 #: The events every task logs, whatever its skill (a skill's own: ``Skill.events``).
 TASK_EVENTS = (*CONTACT_EVENTS, *CONTROL_EVENTS, UNSTABLE)
 _UNSTABLE = "MuJoCo flagged non-finite or huge positions, velocities or accelerations"
+_WARNING_NAMES = list(mujoco.mjtWarning.__members__)
 #: The tool-tip positions a pose action may ask for, m (a box around the arm's reach).
 POSE_ACTION_BOUNDS = (np.array([-1.0, -1.0, -0.1]), np.array([1.0, 1.0, 1.2]))
 
@@ -217,8 +221,11 @@ class RailTask(composer.Task):
 
     def action_spec(self, physics) -> specs.BoundedArray:
         """Pose control: (7,) tool-tip position m (within :data:`POSE_ACTION_BOUNDS`) and
-        orientation quaternion xyzw, reached at the end of the control period.  Joint
-        control: (6,) joint position targets within the joint ranges, rad."""
+        orientation quaternion xyzw (each component in [-1, 1], norm >= 1e-6; normalised),
+        reached at the end of the control period.  Joint control: (6,) joint position
+        targets within the joint ranges, rad.  An action that is not a finite real array of
+        this shape within these bounds raises ``ValueError`` at ``env.step``
+        (:func:`envs.control.check_action`)."""
         if self.controller.action_size == 7:
             low, high = POSE_ACTION_BOUNDS
             return specs.BoundedArray((7,), np.float64, np.r_[low, -np.ones(4)],
@@ -253,6 +260,7 @@ class RailTask(composer.Task):
         if self._unstable():
             failure = f"unstable: {_UNSTABLE} while settling at the start pose"
         self._warnings_seen = warning.tobytes()
+        self._warnings_at_step = warning.copy()
         contacts = ContactMonitor(model, data, self.geom_roles(model), log)
         monitor = self.make_monitor(model, data, log, self.series_steps)
         self.state = EpisodeState(log, contacts, monitor, failure=failure)
@@ -281,8 +289,32 @@ class RailTask(composer.Task):
         self.q_ref, v_ref = self.controller.reference(self._substep)
         return self.q_ref, v_ref
 
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The action spec's ``(low, high)``, as :meth:`action_spec` gives them."""
+        if self.controller.action_size == 7:
+            low, high = POSE_ACTION_BOUNDS
+            return np.r_[low, -np.ones(4)], np.r_[high, np.ones(4)]
+        return self.arm.range[:, 0], self.arm.range[:, 1]
+
     def before_step(self, physics, action, random_state) -> None:
-        self.begin_period(np.asarray(action, dtype=float), self.physics_steps_per_control_step)
+        """The environment's action, checked (``ValueError`` for a malformed one, before
+        anything changes), to the controller."""
+        action = check_action(action, self.controller.action_size, *self.action_bounds())
+        self._warnings_at_step = self._warnings.copy()
+        self.begin_period(action, self.physics_steps_per_control_step)
+
+    def after_step(self, physics, random_state) -> None:
+        """In an environment: a MuJoCo warning during the step made dm_control end the
+        episode as divergent (its physics errors are not raised); say so in :attr:`failure`."""
+        state = self.state
+        if state is None or state.failure or self.controller.failure:
+            return
+        new = self._warnings > self._warnings_at_step
+        if new.any():
+            names = ", ".join(np.compress(new, _WARNING_NAMES))
+            now = state.steps * self.config.dt
+            state.failure = f"unstable: MuJoCo warned {names} near t = {now:.3f} s"
+            state.log.add(now, UNSTABLE.kind)
 
     def before_substep(self, physics, action, random_state) -> None:
         """Servo targets with velocity feed-forward: ``ctrl = q_ref + (kv / kp) v_ref``."""

@@ -143,13 +143,20 @@ def time_parametrize(
         The sampled :class:`Trajectory`.
     """
     dt, ramp_in, ramp_out, hold = config.dt, config.ramp_in, config.ramp_out, config.hold
+    if np.asarray(path).dtype.kind not in "iuf":
+        raise ValueError(f"path must be a real (M, d) array, got dtype {np.asarray(path).dtype}")
     path = np.asarray(path, dtype=float)
     if path.ndim != 2 or path.shape[0] < 2 or not np.isfinite(path).all():
         raise ValueError(f"path must be a finite (M, d) array with M >= 2, got shape {path.shape}")
     if quats is not None:
+        if np.asarray(quats).dtype.kind not in "iuf":
+            raise ValueError(f"quats must be real (M, 4) xyzw, got dtype {np.asarray(quats).dtype}")
         quats = np.asarray(quats, dtype=float)
         if quats.shape != (path.shape[0], 4):
             raise ValueError(f"quats must be ({path.shape[0]}, 4) xyzw, got {quats.shape}")
+        norms = np.linalg.norm(quats, axis=1)
+        if not (np.isfinite(quats).all() and (norms >= 1e-6).all()):
+            raise ValueError("quats must be finite quaternions xyzw of non-zero norm")
     s_nodes = node_times(path.shape[0], demo_times)  # strictly increasing, from 0
     D = float(s_nodes[-1])
     if min(ramp_in, ramp_out, hold) < 0 or ramp_in + ramp_out > D:

@@ -105,3 +105,107 @@ def test_gymnasium_wrapper():
         observation, reward, terminated, truncated, info = env.step(action)
         done = terminated or truncated
     assert truncated and not terminated and info["failure"] == "" and reward == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "match"),
+    [
+        ({"placement": 1.5}, TypeError, "placement must be an int"),
+        ({"placement": True}, TypeError, "placement must be an int"),
+        ({"placement": 2}, ValueError, "placement 2: press has placements 0..1"),
+        ({"placement": -1}, ValueError, "placement -1"),
+        ({"obj_pose": np.zeros(7)}, ValueError, "obj_pose quaternion must be unit norm"),
+        ({"obj_pose": np.zeros(6)}, ValueError, r"obj_pose must have shape \(7,\)"),
+        ({"obj_pose": np.r_[0.6, 0, 0.1, 0, 0, 0, 1] + 0j}, ValueError, "obj_pose must be a real"),
+        ({"obj_pose": np.r_[np.nan, 0, 0.1, 0, 0, 0, 1]}, ValueError, "obj_pose must be finite"),
+        ({"seed": 1.5}, TypeError, "seed must be None, an int"),
+        ({"seed": -1}, ValueError, "seed must be in"),
+        ({"control": "torque"}, ValueError, "control must be one of"),
+        ({"config": {"dt": 0.002}}, TypeError, "config must be an EpisodeConfig"),
+        ({"time_limit": 1e7}, ValueError, r"time_limit .* \(0, 600\]"),
+        ({"time_limit": 0.0}, ValueError, "time_limit"),
+        ({"time_limit": np.inf}, ValueError, "time_limit"),
+        ({"time_limit": "20"}, TypeError, "time_limit must be a real number"),
+        ({"start_q": [1.0, 2.0]}, ValueError, r"start_q must be a \(6,\) array"),
+        ({"start_q": np.full(6, np.nan)}, ValueError, "start_q .* finite"),
+        ({"start_q": np.zeros(6, complex)}, TypeError, "start_q .* real numbers"),
+        ({"joint_noise": -0.1}, ValueError, "joint_noise must be a finite number of rad >= 0"),
+        ({"joint_noise": np.nan}, ValueError, "joint_noise"),
+    ],
+)
+def test_make_checks_its_arguments_up_front(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        envs.make("press", **kwargs)
+
+
+def test_the_shortest_and_the_longest_time_limits():
+    env = envs.make("reach", time_limit=1e-6)  # one control step, whatever the limit
+    timestep = env.reset()
+    action = np.r_[timestep.observation["tool_tip_position"],
+                   timestep.observation["tool_tip_quaternion"]]  # fmt: skip
+    assert env.step(action).last() and env.task.failure == ""
+    assert envs.make("reach", time_limit=envs.environment.MAX_TIME_LIMIT).task.series_steps == (
+        4 * (75_000 + 1)
+    )
+
+
+@pytest.mark.parametrize(
+    ("control", "action", "match"),
+    [
+        ("pose", np.full(7, np.nan), r"\(7,\) tool-tip pose.*non-finite"),
+        ("pose", np.r_[0.4, 0.1, 0.3, 0.0, 0.0, 0.0, 0.0], "quaternion .* norm 0.0"),
+        ("pose", np.zeros(6), r"got shape \(6,\)"),
+        ("pose", np.zeros(8), r"got shape \(8,\)"),
+        ("pose", np.r_[0.4, 0.1, 0.3, 1, 0, 0, 0] + 0j, "got dtype complex128"),
+        ("pose", np.r_[5.0, 0.1, 0.3, 1, 0, 0, 0], "outside the action spec's bounds|outside"),
+        ("joint", np.full(6, np.inf), r"\(6,\) joint position targets, rad.*non-finite"),
+        ("joint", np.ones(6, dtype=bool), "got dtype bool"),
+        ("joint", np.array(["0"] * 6), "got dtype <U1"),
+        ("joint", [0.0, None, 0, 0, 0, 0], "got dtype object"),
+        ("joint", np.full(6, 100.0), "outside"),
+    ],
+)
+def test_malformed_actions_raise_and_change_nothing(control, action, match):
+    env = envs.make("press", control=control, time_limit=1.0)
+    timestep = env.reset()
+    qpos, time = env.physics.data.qpos.copy(), env.physics.time()
+    with pytest.raises(ValueError, match=f"^action: expected a finite real array .*{match}"):
+        env.step(action)
+    assert env.physics.time() == time and np.array_equal(env.physics.data.qpos, qpos)
+    hold = (np.r_[timestep.observation["tool_tip_position"],
+                  timestep.observation["tool_tip_quaternion"]]
+            if control == "pose" else timestep.observation["joint_positions"])  # fmt: skip
+    assert not env.step(hold).last() and env.task.failure == ""  # the episode goes on
+
+
+def test_a_divergent_step_says_so_in_the_failure_and_in_gymnasium():
+    from envs import gym
+
+    env = gym.make("press", time_limit=1.0)
+    observation, _ = env.reset(seed=0)
+    action = np.r_[observation["tool_tip_position"], observation["tool_tip_quaternion"]]
+    env.environment.physics.data.qvel[0] = 1e12  # MuJoCo's BADQVEL in the next step
+    _, reward, terminated, truncated, info = env.step(action)
+    assert terminated and not truncated and reward == 0.0
+    assert info["failure"].startswith("unstable: MuJoCo warned mjWARN_BADQVEL")
+    with pytest.raises(gym.ResetNeeded):
+        env.step(action)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"^action: .*got shape \(3,\)"):
+        env.step(action[:3])
+
+
+def test_run_episode_reports_a_complex_or_ragged_path_and_bad_orientations():
+    obj = envs.get_skill("reach").placements[0]
+    times = np.linspace(0.0, 2.0, 50)
+    path = np.linspace([0.4, 0.1, 0.3], [0.45, 0.1, 0.3], 20)
+    result = envs.run_episode("reach", path + 0j, obj, demo_times=times)
+    assert result.reason == "path: must be a real (M, 3) array, got dtype complex128"
+    assert envs.run_episode("reach", [[0, 0, 0], [1]], obj, demo_times=times).reason.startswith(
+        "path: not an (M, 3) array"
+    )
+    quats = np.zeros((20, 4))
+    result = envs.run_episode("reach", path, obj, demo_times=times, orientations=quats)
+    assert result.reason == "path: quats must be finite quaternions xyzw of non-zero norm"
+    result = envs.run_episode("reach", path, obj, demo_times=times, orientations=quats + 1j)
+    assert result.reason.startswith("path: quats must be real")
