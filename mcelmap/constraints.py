@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from mcelmap.demonstrations import MAX_ABS_COORDINATE
+from mcelmap.demonstrations import MAX_ABS_COORDINATE, real_array
 from mcelmap.errors import ConstraintError, InfeasibleConstraintsError
 
 
@@ -108,10 +108,7 @@ class ConstraintSet:
 
 
 def _vector(value: ArrayLike, size: int, what: str) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ConstraintError(f"{what} is not numeric: {exc}") from exc
+    arr = real_array(value, what, ConstraintError).reshape(-1)
     if arr.size == 1 and size > 1:
         arr = np.repeat(arr, size)
     if arr.size != size:
@@ -227,10 +224,13 @@ def _add_pin(out: ConstraintSet, con: Constraint, what: str) -> None:
 def _add_ball(out: ConstraintSet, con: BallConstraint, what: str) -> None:
     node = _node(con.index, out.n_nodes, what)
     center = _representable(_vector(con.center, out.n_dims, f"{what}: center"), f"{what}: center")
+    radius = np.nan  # a real number (a 0-d real array too); not a complex, bool or string
     try:
-        radius = float(con.radius)
+        value = np.asarray(con.radius)
     except (TypeError, ValueError):
-        radius = np.nan
+        value = np.asarray(np.nan)
+    if value.ndim == 0 and value.dtype.kind in "iuf":
+        radius = float(value)
     if not np.isfinite(radius) or radius < 0:
         raise ConstraintError(f"{what}: radius must be a finite number >= 0, got {con.radius!r}")
     out.balls.append((node, center, radius))

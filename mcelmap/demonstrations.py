@@ -26,7 +26,7 @@ from typing import Literal
 import numpy as np
 import scipy.sparse as sp
 
-from mcelmap.errors import DemonstrationError
+from mcelmap.errors import DemonstrationError, MCElmapError
 from mcelmap.operators import laplacian_matrix, tangent_matrix
 
 CoordinateScale = Literal["as-printed", "per-node"]
@@ -40,6 +40,31 @@ MIN_SAMPLES = 3
 MAX_ABS_COORDINATE = 1e100
 
 
+def real_array(
+    value: object, what: str, error: type[MCElmapError] = DemonstrationError
+) -> np.ndarray:
+    """``value`` as a new float64 array if it holds real numbers (integer or floating dtype),
+    else ``error`` naming ``what``.
+
+    Refused: complex values (a cast would drop the imaginary part), object arrays (a mix of
+    anything: ``None`` would become NaN, a string a number), strings (``"1.5"`` would be
+    parsed), booleans, and sequences that make no array (ragged).  A real array is copied
+    as ``np.array(value, dtype=np.float64)`` would, bit for bit.
+    """
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise error(f"{what} is not a numeric array: {exc}") from None
+    if raw.dtype.kind not in "iuf":
+        kind = {"c": "complex", "O": "object", "U": "string", "S": "bytes", "b": "boolean"}
+        found = kind.get(raw.dtype.kind, str(raw.dtype))
+        raise error(
+            f"{what} is not a numeric array of real numbers (integer or floating): got "
+            f"{found} values (dtype {raw.dtype})"
+        )
+    return np.array(raw, dtype=np.float64)
+
+
 def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np.ndarray]:
     """Check demonstrations and return them as a list of float64 arrays of shape (T_i, d).
 
@@ -49,7 +74,8 @@ def validate_demonstrations(demos: Sequence[np.ndarray] | np.ndarray) -> list[np
     Raises
     ------
     DemonstrationError
-        No demonstrations, a non-numeric or mis-shaped one, mismatched d, fewer than 3
+        No demonstrations, a non-numeric one (complex, object, string or boolean values
+        included: :func:`real_array`) or a mis-shaped one, mismatched d, fewer than 3
         samples, NaN / inf values, or values beyond +-``MAX_ABS_COORDINATE`` (1e100), whose
         squares the fit cannot represent (the message names the demonstration and sample).
     """
@@ -86,10 +112,7 @@ def _demonstration_list(demos: Sequence[np.ndarray] | np.ndarray) -> list:
 def _checked_demonstration(i: int, demo: object, n_dims: int | None) -> np.ndarray:
     """Demonstration ``i`` as a float64 (T, d) array, d = ``n_dims`` (that of demonstration
     0; None for demonstration 0 itself), else :class:`DemonstrationError`."""
-    try:
-        arr = np.array(demo, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise DemonstrationError(f"demonstration {i} is not a numeric array: {exc}") from exc
+    arr = real_array(demo, f"demonstration {i}")
     if arr.ndim == 1:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[1] < 1:

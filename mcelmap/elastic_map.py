@@ -16,6 +16,7 @@ from mcelmap.constraints import AnyConstraint, ConstraintSet, compile_constraint
 from mcelmap.demonstrations import (
     COORDINATE_SCALES,
     DemonstrationSet,
+    real_array,
     resample,
     stack_demonstrations,
     validate_demonstrations,
@@ -220,10 +221,7 @@ class MCElmap:
             if self.init == "first":
                 return resample(demos[0], m)
             return np.mean([resample(demo, m) for demo in demos], axis=0)
-        try:
-            nodes = np.array(self.init, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ConfigurationError(f"init must be one of {INITS} or an array: {exc}") from exc
+        nodes = real_array(self.init, f"init (one of {INITS} or an array)", ConfigurationError)
         if nodes.shape != (m, d) or not np.isfinite(nodes).all():
             raise ConfigurationError(
                 f"init array must be finite with shape ({m}, {d}), got shape {nodes.shape}"
