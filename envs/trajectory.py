@@ -69,6 +69,11 @@ def _smootherstep(x: np.ndarray) -> np.ndarray:
     return 6 * x**5 - 15 * x**4 + 10 * x**3
 
 
+#: The longest demonstration an episode is timed like, s: an episode samples its trajectory
+#: every ``dt`` (2 ms), so a longer one would allocate without bound (600 s: 300 000 samples).
+MAX_DEMO_DURATION = 600.0
+
+
 def node_times(num_nodes: int, demo_times: np.ndarray | Sequence[np.ndarray]) -> np.ndarray:
     """Times (num_nodes,) s of path nodes from demonstration sample times.
 
@@ -80,12 +85,27 @@ def node_times(num_nodes: int, demo_times: np.ndarray | Sequence[np.ndarray]) ->
         raise ValueError(f"a path needs at least 2 nodes, got {num_nodes}")
     if isinstance(demo_times, np.ndarray) and demo_times.ndim == 1:
         demo_times = [demo_times]
+    if isinstance(demo_times, str) or not isinstance(demo_times, Sequence | np.ndarray):
+        raise ValueError(f"demo_times must be a (T,) array or a list of them, got {demo_times!r}")
+    if len(demo_times) == 0:
+        raise ValueError("demo_times is empty: give the sample times of at least one demo")
     frac = np.linspace(0.0, 1.0, num_nodes)
     out = np.zeros(num_nodes)
     for times in demo_times:
-        times = np.asarray(times, dtype=float)
-        if times.ndim != 1 or times.size < 2 or np.any(np.diff(times) <= 0):
+        try:
+            raw = np.asarray(times)
+        except ValueError as exc:  # ragged
+            raise ValueError(f"demonstration times must be a 1-D array: {exc}") from None
+        if raw.dtype.kind not in "iuf":
+            raise ValueError(f"demonstration times must be real numbers, got dtype {raw.dtype}")
+        times = np.asarray(raw, dtype=float)
+        if times.ndim != 1 or times.size < 2 or not (np.diff(times) > 0).all():
             raise ValueError("demonstration times must be 1-D, strictly increasing, >= 2 samples")
+        if not np.isfinite(times).all() or times[-1] - times[0] > MAX_DEMO_DURATION:
+            raise ValueError(
+                f"demonstration times must be finite and span at most {MAX_DEMO_DURATION:g} s "
+                f"(MAX_DEMO_DURATION), got {times[0]!r} .. {times[-1]!r} s"
+            )
         out += np.interp(frac, np.linspace(0.0, 1.0, times.size), times - times[0])
     return out / len(demo_times)
 

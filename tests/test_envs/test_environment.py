@@ -209,3 +209,22 @@ def test_run_episode_reports_a_complex_or_ragged_path_and_bad_orientations():
     assert result.reason == "path: quats must be finite quaternions xyzw of non-zero norm"
     result = envs.run_episode("reach", path, obj, demo_times=times, orientations=quats + 1j)
     assert result.reason.startswith("path: quats must be real")
+
+
+@pytest.mark.parametrize(
+    ("demo_times", "match"),
+    [
+        (np.array([0.0, np.nan, 2.0]), "strictly increasing"),
+        (np.array([0.0, 1.0, np.inf]), "finite and span at most 600 s"),
+        (np.array([0.0, 1e7]), "span at most 600 s"),  # 5e9 samples of 2 ms
+        (np.array([0.0, 1.0 + 1j]), "real numbers"),
+        (np.array(["0", "1"]), "real numbers"),
+        ([], "demo_times is empty"),
+        ("0 1 2", "demo_times must be"),
+    ],
+)
+def test_run_episode_refuses_unusable_demonstration_times(demo_times, match):
+    path = np.linspace([0.4, 0.1, 0.3], [0.45, 0.1, 0.3], 20)
+    with pytest.raises(ValueError, match=match):
+        envs.run_episode("reach", path, envs.get_skill("reach").placements[0],
+                         demo_times=demo_times)  # fmt: skip
