@@ -8,6 +8,21 @@ as a generic QP with the pinned coordinates as equality constraints. The alpha s
 scipy's SLSQP on the simplex, as the authors' code does, but scores the new solution.
 
 It exists to verify the fast solver and to measure what the fast one gains; it is slow.
+
+The alpha search (``weighting="auto"``) minimises eq. (alphas)'s objective divided by its
+value at the start, alpha = (1/3, 1/3, 1/3).  Both solvers minimise the same function of
+alpha (sum_j J_X(D_j) of the map solved with w = alpha / beta, the per-demonstration
+clusterings of the E-step held); the division changes none of its minimisers, only what
+SLSQP sees.  Unscaled, the objective is a sum of squared coordinates over every sample
+(1e5..1e7 on the LASA shapes), its finite-difference gradient as large, and SLSQP
+stopped at its start in most iterations ("Optimization terminated successfully" after 5
+iterations at alpha = 1/3, with the objective there 1.5 to 33 times its value at
+alpha = (1, 0, 0), where the fast search ends) or failed ("Inequality constraints
+incompatible"): the dense "auto" map was then a beta-only map, 0.14 (NShape), 0.22 (Angle)
+and up to 0.61 of the demonstrations' extent from the fast one.  Scaled, SLSQP reaches the
+fast search's alpha (NShape: max |dy| 3e-4 of the extent, the rest the two searches'
+tolerances, 1e-4 for the fast pattern search and SLSQP's own, amplified by an EM whose
+clustering has not settled in 10 iterations).
 """
 
 from __future__ import annotations
@@ -208,9 +223,14 @@ def fit(
                 y = solve_qp(problem, weights, lam, mu, pinned)
                 return float(sum(np.sum((p.W @ y - p.K @ p.g[0]) ** 2) for p in per_demo))
 
+            start = np.full(3, 1 / 3)
+            # Scaled to 1 at the start: SLSQP's tolerances and first step are absolute (see
+            # the module docstring).  A start of value 0 is already a minimum.
+            scale = meta(start)
+            scale = scale if scale > 0 and np.isfinite(scale) else 1.0
             result = minimize(
-                meta,
-                np.full(3, 1 / 3),
+                lambda a: meta(a) / scale,
+                start,
                 method="SLSQP",
                 bounds=[(0.0, 1.0)] * 3,
                 constraints=[{"type": "eq", "fun": lambda a: np.sum(a) - 1.0}],

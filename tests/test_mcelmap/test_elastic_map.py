@@ -59,6 +59,23 @@ def test_em_matches_the_literal_dense_algorithm(lasa):
             np.testing.assert_allclose(model.nodes_, dense, rtol=1e-6, atol=1e-6 * scale)
 
 
+@pytest.mark.slow
+def test_the_auto_alpha_search_matches_the_dense_reference(lasa):
+    """eq. (alphas) through the EM, fast (grid and pattern search) against the dense reference
+    (SLSQP on the objective scaled to 1 at its start; unscaled, SLSQP stayed at alpha = 1/3
+    and the maps were 0.14 of NShape's extent apart)."""
+    demos = lasa("NShape")
+    cons = paper_constraints(demos)
+    pinned = {(c.index % 100, k): float(v) for c in cons for k, v in enumerate(c.point)}
+    init = np.mean([resample(d, 100) for d in demos], axis=0)
+    model = MCElmap(weighting="auto", max_iter=3, coordinate_scale="as-printed")
+    with pytest.warns(UserWarning):  # the truncated EM
+        model.fit(demos, cons)
+    dense = reference.fit(demos, 100, "auto", pinned, init, max_iter=3)
+    extent = np.ptp(np.vstack(demos), axis=0).max()
+    assert np.abs(model.nodes_ - dense).max() < 1e-3 * extent
+
+
 def test_alpha_search_beats_grid_and_slsqp():
     rng = np.random.default_rng(0)
     center = rng.dirichlet(np.ones(3))
