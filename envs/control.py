@@ -75,9 +75,11 @@ ACTION_MEANING = {
     7: "(7,) tool-tip pose: position x, y, z m (robot base frame) + quaternion x, y, z, w",
     6: "(6,) joint position targets, rad",
 }
-#: A pose action's quaternion norm must be at least this (it is normalised when it is not
-#: unit norm within ``1e-9``; a unit quaternion is used as given, bit for bit).
+#: A pose action's quaternion norm must be at least this.
 MIN_QUATERNION_NORM = 1e-6
+#: A pose action's quaternion whose norm is 1 within this is used as given, bit for bit (a
+#: float32 one included); another is normalised (the tracker's pose error assumes unit norm).
+UNIT_NORM_TOLERANCE = 1e-6
 
 
 def check_action(
@@ -88,7 +90,7 @@ def check_action(
     Refused: anything but a real numeric array (bool, complex, object, strings), another shape,
     NaN or inf, a value outside ``[low, high]`` (the action spec's bounds, when given), and for
     a pose action (``size == 7``) a quaternion of norm below :data:`MIN_QUATERNION_NORM`.  A pose
-    action's quaternion is normalised when its norm is not 1 within ``1e-9``.
+    action's quaternion is normalised when its norm is not 1 within :data:`UNIT_NORM_TOLERANCE`.
     """
     meaning = ACTION_MEANING.get(size, f"({size},) array")
     expected = f"expected a finite real array {meaning}"
@@ -118,7 +120,7 @@ def check_action(
                 f"action: {expected}; the quaternion {array[3:].tolist()} has norm {norm!r} "
                 f"(at least {MIN_QUATERNION_NORM} needed)"
             )
-        if abs(norm - 1.0) > 1e-9:
+        if abs(norm - 1.0) > UNIT_NORM_TOLERANCE:
             array[3:] /= norm
     return array
 

@@ -23,7 +23,7 @@ and wraps it in a ``composer.Environment``:
   violation: not a real numeric array (bool, complex, object, strings), not the spec's shape,
   NaN or inf, outside the spec's bounds, or (pose) a quaternion of norm below 1e-6.  Nothing
   of the episode changes: it goes on with the next valid action.  A pose action's quaternion
-  is normalised (a unit one is used as given).
+  is normalised (one of unit norm within 1e-6 is used as given, bit for bit).
 * **Episodes** start with the arm at rest at ``start_q`` (home by default, perturbed by up to
   ``joint_noise`` rad per joint from the seed's random state) after a 0.2 s settle, and end
   at ``time_limit`` s or when the episode cannot go on: a well-formed action the arm cannot

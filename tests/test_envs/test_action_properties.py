@@ -149,3 +149,10 @@ def test_check_action_returns_a_finite_array_of_the_size_or_raises(action, size)
     assert np.isfinite(checked).all() and (checked >= low).all() and (checked <= high).all()
     if size == 7:
         assert np.linalg.norm(checked[3:]) == pytest.approx(1.0)
+
+
+def test_a_unit_quaternion_is_used_as_given_and_another_is_normalised():
+    action = np.r_[0.4, 0.1, 0.3, np.float32([0.0, 1.0, 0.0, 0.0]) * np.float32(1 - 3e-8)]
+    assert np.array_equal(check_action(action, 7), action)  # bit for bit
+    half = np.r_[0.4, 0.1, 0.3, 0.0, 0.5, 0.0, 0.0]
+    np.testing.assert_array_equal(check_action(half, 7), [0.4, 0.1, 0.3, 0.0, 1.0, 0.0, 0.0])
