@@ -26,7 +26,8 @@ config=None, recorder=None) -> EpisodeResult``
     every control step (live logging).  The simulation is deterministic: the same
     inputs give the same result, bit for bit; there is no seed.  A failed episode is
     reported in the result (``reason``), never raised; only arguments that are wrong
-    whatever the path (skill, mode, object pose, demonstration times) raise ValueError.
+    whatever the path (skill, mode, object pose, demonstration times) raise ValueError (a
+    ``config`` that is no EpisodeConfig or a ``recorder`` that is not callable: TypeError).
 ``run_task(task, trajectory, *, mode, recorder) -> EpisodeResult``
     The same for any composed scene (a :class:`envs.task.RailTask`, whose ``config`` gives
     the clocks) and an :class:`envs.trajectory.Trajectory`

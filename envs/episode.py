@@ -33,7 +33,8 @@ solution``, ``ik: cannot follow`` (reference tip more than ``follow_tolerance`` 
 target), ``unstable: ...`` (MuJoCo flagged non-finite or huge positions, velocities or
 accelerations, and reset its state), ``error: ...`` for anything unexpected.  Arguments that are
 wrong whatever the path (skill, mode, object pose, demonstration times) raise
-ValueError.
+ValueError (a ``config`` that is no EpisodeConfig or a ``recorder`` that is not callable:
+TypeError).
 """
 
 from __future__ import annotations
@@ -291,8 +292,12 @@ def run_episode(
     skill = canonical_skill(skill)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    obj_pose = check_pose(obj_pose)
+    obj_pose = check_pose(obj_pose, name="obj_pose")
     _check_demo_times(demo_times)
+    if config is not None and not isinstance(config, EpisodeConfig):
+        raise TypeError(f"config must be an EpisodeConfig or None, got {type(config).__name__}")
+    if recorder is not None and not callable(recorder):
+        raise TypeError(f"recorder must be callable(time, model, data) or None, got {recorder!r}")
     cfg = config or EpisodeConfig()
     try:
         kind = np.asarray(path).dtype

@@ -228,3 +228,14 @@ def test_run_episode_refuses_unusable_demonstration_times(demo_times, match):
     with pytest.raises(ValueError, match=match):
         envs.run_episode("reach", path, envs.get_skill("reach").placements[0],
                          demo_times=demo_times)  # fmt: skip
+
+
+def test_run_episode_refuses_a_config_or_recorder_of_the_wrong_kind():
+    path = np.linspace([0.4, 0.1, 0.3], [0.45, 0.1, 0.3], 20)
+    obj, times = envs.get_skill("reach").placements[0], np.linspace(0.0, 2.0, 50)
+    with pytest.raises(TypeError, match="config must be an EpisodeConfig"):
+        envs.run_episode("reach", path, obj, demo_times=times, config={"dt": 0.002})
+    with pytest.raises(TypeError, match="recorder must be callable"):
+        envs.run_episode("reach", path, obj, demo_times=times, recorder="log.txt")
+    with pytest.raises(ValueError, match="obj_pose must be a real"):
+        envs.run_episode("reach", path, np.asarray(obj) + 0j, demo_times=times)
