@@ -20,9 +20,10 @@ iterations at alpha = 1/3, with the objective there 1.5 to 33 times its value at
 alpha = (1, 0, 0), where the fast search ends) or failed ("Inequality constraints
 incompatible"): the dense "auto" map was then a beta-only map, 0.14 (NShape), 0.22 (Angle)
 and up to 0.61 of the demonstrations' extent from the fast one.  Scaled, SLSQP reaches the
-fast search's alpha (NShape: max |dy| 3e-4 of the extent, the rest the two searches'
-tolerances, 1e-4 for the fast pattern search and SLSQP's own, amplified by an EM whose
-clustering has not settled in 10 iterations).
+fast search's alpha: over the 25 LASA shapes of ``python -m experiments.bench fit`` (10 EM
+iterations, 100 nodes) the maps are at most 8.8e-4 of the extent apart (Line; median
+1.8e-4, NShape 3.0e-4), the two searches' tolerances (1e-4 for the fast pattern search,
+SLSQP's own) amplified by an EM whose clustering has not settled in 10 iterations.
 """
 
 from __future__ import annotations
