@@ -26,7 +26,8 @@ config=None, recorder=None) -> EpisodeResult``
     every control step (live logging).  The simulation is deterministic: the same
     inputs give the same result, bit for bit; there is no seed.  A failed episode is
     reported in the result (``reason``), never raised; only arguments that are wrong
-    whatever the path (skill, mode, object pose, demonstration times) raise ValueError.
+    whatever the path (skill, mode, object pose, demonstration times) raise ValueError (a
+    ``config`` that is no EpisodeConfig or a ``recorder`` that is not callable: TypeError).
 ``run_task(task, trajectory, *, mode, recorder) -> EpisodeResult``
     The same for any composed scene (a :class:`envs.task.RailTask`, whose ``config`` gives
     the clocks) and an :class:`envs.trajectory.Trajectory`
@@ -34,7 +35,11 @@ config=None, recorder=None) -> EpisodeResult``
 ``make(skill, placement=0, obj_pose=None, seed=None, *, control="pose", ...)``
     The scene as a ``dm_control.composer.Environment`` any agent can drive: pose or joint
     actions, observations, the skill's reward (:mod:`envs.environment`); ``envs.gym.make``
-    gives a Gymnasium ``Env`` of it.
+    gives a Gymnasium ``Env`` of it.  Its arguments are checked up front (TypeError /
+    ValueError naming the argument; ``time_limit`` at most ``MAX_TIME_LIMIT`` = 600 s); a
+    malformed action (wrong shape or dtype, NaN, inf, outside the spec's bounds, a zero
+    quaternion) raises ValueError at ``step`` and changes nothing; an episode that cannot go
+    on ends with ``env.task.failure`` (and gym's ``info["failure"]``) saying why.
 ``get_skill(name) -> Skill``, ``skill_names()``, ``register(skill)``, ``UnknownSkillError``
     The skills (the registry: :mod:`envs.skills`; the built-in ones in its modules, one each;
     the :class:`Skill` type: :mod:`envs.skills.base`; both re-exported by :mod:`envs.skill`).
