@@ -152,8 +152,10 @@ def save_plot_data(outcome: EpisodeOutcome, path: Path) -> None:
         with os.fdopen(handle, "wb") as stream:
             np.savez_compressed(stream, **{k: np.asarray(v, np.float32) for k, v in arrays.items()})
         os.replace(temporary, path)
-    except BaseException:
+    except BaseException as exc:
         Path(temporary).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            exc.filename = exc.filename or str(path)
         raise
 
 
