@@ -60,6 +60,7 @@ from experiments.reporting.lasa import MCCB_CHECK_DIR, plot_protocol, plot_ratio
 from experiments.running.code_version import code_version
 from experiments.running.executor import Executor
 from experiments.running.files import write_csv_atomically
+from experiments.running.lock import FolderLock, check_job_kind
 from experiments.running.outputs import check_output_dir, run_folder
 from experiments.running.provenance import command_line, write_run_info
 from experiments.running.results import ResultsTable
@@ -156,7 +157,15 @@ def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
                 ranks.get(row["method"], len(ranks)), row["code_version"])  # fmt: skip
 
     run = Run(table, row_order, command_line("lasa", [*args.argv, "--out", str(args.out)]),
-              "shapes", args.force, args.drop_other_versions)  # fmt: skip
+              "shapes", args.force, args.drop_other_versions, kind="lasa", folder=args.out,
+              wait=getattr(args, "wait", False))  # fmt: skip
+    with run:
+        return _run_experiment(args, executor, run, shapes, methods)
+
+
+def _run_experiment(args: argparse.Namespace, executor: Executor, run: Run,
+                    shapes: tuple[str, ...], methods: tuple[str, ...]) -> int:  # fmt: skip
+    table, folder, version = run.table, args.out / args.protocol, run.version
     keys = [(args.protocol, shape, m, version) for shape in shapes for m in methods]
     todo = set(run.pending(keys))
     items = []
@@ -273,6 +282,7 @@ def run_mccb_check(argv: list[str]) -> int:
     parser.add_argument("--seed", type=int, default=0,
                         help="seed of our MCCB's mixture initialisation")  # fmt: skip
     parser.add_argument("--quick", action="store_true", help=f"only {', '.join(QUICK_SHAPES)}")
+    add_wait_argument(parser)
     args = parser.parse_args(argv)
     shapes = QUICK_SHAPES if args.quick else PAPER_SHAPES
     if args.shapes:
@@ -286,6 +296,13 @@ def run_mccb_check(argv: list[str]) -> int:
         references = mccb_reference.load_reference(directory, shapes)
     except mccb_reference.ReferenceNotFoundError as exc:
         raise UsageError(str(exc)) from exc
+    with FolderLock(args.out, command_line("lasa", ["mccb-check", *argv]), wait=args.wait):
+        check_job_kind(args.out, "lasa")
+        return _mccb_check(args, argv, shapes, directory, references)
+
+
+def _mccb_check(args: argparse.Namespace, argv: list[str], shapes, directory: Path,
+                references: dict) -> int:  # fmt: skip
     folder = args.out / MCCB_CHECK_DIR
     folder.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
@@ -356,7 +373,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--drop-other-versions", action="store_true",
                         help="after the run, remove from results.csv the rows of other code "
                         "versions (kept otherwise)")  # fmt: skip
+    add_wait_argument(parser)
     return parser
+
+
+def add_wait_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--wait", action="store_true",
+                        help="if another job is writing the --out folder, wait for it to "
+                        "finish (default: stop with a message naming it)")  # fmt: skip
 
 
 @job_main

@@ -63,7 +63,7 @@ from experiments.running.executor import local_executor
 from experiments.running.outputs import check_output_dir, check_output_file, run_folder
 from experiments.running.provenance import command_line
 from experiments.running.results import ResultsTable
-from experiments.running.run import Run, RunOptions, is_crash
+from experiments.running.run import Run, RunOptions, capture_note, is_crash, tag_path
 from mcelmap.baselines import ALL_METHODS
 
 log = logging.getLogger(__name__)
@@ -79,29 +79,40 @@ def resume_command(options: RunOptions) -> str:
 
 def run_job(protocol: RailProtocol, options: RunOptions) -> int:
     """Plan ``protocol``, run the episodes not yet in ``options.out/results.csv``, write the
-    report."""
+    report; the folder is the run's from the planning to the report (:class:`Run`)."""
+    table = ResultsTable(options.out / "results.csv", result_columns(protocol.skill), KEY_COLUMNS,
+                         is_crash=is_crash)  # fmt: skip
+    run = Run(table, protocol_rail.result_order, resume_command(options), "episodes",
+              options.force, options.drop_other_versions, kind="rail",
+              wait=options.wait)  # fmt: skip
+    with run:
+        return _run_job(protocol, options, run)
+
+
+def _run_job(protocol: RailProtocol, options: RunOptions, run: Run) -> int:
+    table = run.table
     data_dir = rail_data.find_or_download(options.data_dir)
     demos = rail_data.load_skill(data_dir, get_skill(protocol.skill).data,
                                  users=protocol.loaded_users)  # fmt: skip
     specs, fits = protocol_rail.plan(protocol, demos)
     specs = selection.select(options, specs)
-    table = ResultsTable(options.out / "results.csv", result_columns(protocol.skill), KEY_COLUMNS,
-                         is_crash=is_crash)  # fmt: skip
-    run = Run(table, protocol_rail.result_order, resume_command(options), "episodes",
-              options.force, options.drop_other_versions)  # fmt: skip
     keys = [table.key(spec.identity()) for spec in specs]
     todo = run.pending(keys)
+    capture_note(options, specs, todo, options.out)
     with RunCapture(options, f"mcelmap-rail-{protocol.skill}",
                             any(specs[i].record for i in todo)) as capture:  # fmt: skip
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
                      local_executor(options.jobs), f"{protocol.skill} episodes",
-                     on_outcome=capture.log)  # fmt: skip
+                     on_outcome=tag_path(capture.log, capture.path))  # fmt: skip
     current = run.finish()
     # The report is of every row the current code made here, this run's and earlier ones'.
     outcomes = [load_outcome(r, plot_data_path(options.out, table.key(r))) for r in current]
+    computed = run.computing_run(options.out)
     facts = RunFacts(command=command_line("rail", options.argv), groupings=protocol.groupings,
-                     jobs=options.jobs, mode=protocol.mode, elapsed=run.seconds, ran=run.ran,
-                     other_versions=run.other_versions, record=capture.path)  # fmt: skip
+                     jobs=options.jobs, mode=protocol.mode, elapsed=computed["elapsed_seconds"],
+                     ran=computed["ran"], other_versions=run.other_versions,
+                     record=capture.path, computed_by=None if computed["now"] else computed,
+                     ran_now=run.ran)  # fmt: skip
     write_report(options.out, protocol.skill, outcomes, fits, facts)
     run.write_info(options.out, "rail", options.argv, jobs=options.jobs, episodes=len(outcomes),
                    recording=str(capture.path) if capture.path else None)  # fmt: skip
@@ -245,6 +256,9 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drop-other-versions", action="store_true",
                         help="after the run, remove from results.csv the rows of other code "
                         "versions (kept otherwise)")  # fmt: skip
+    parser.add_argument("--wait", action="store_true",
+                        help="if another job is writing the --out folder, wait for it to "
+                        "finish (default: stop with a message naming it)")  # fmt: skip
 
 
 def default_out(protocol: RailProtocol | LetterProtocol) -> Path:
@@ -316,6 +330,7 @@ def parse_options(argv: list[str]) -> tuple[RailProtocol | LetterProtocol, RunOp
         force=args.force,
         drop_other_versions=args.drop_other_versions,
         argv=tuple(argv),
+        wait=args.wait,
     )
     check_output_dir(options.out, "--out")
     if options.record is not None:

@@ -95,18 +95,29 @@ def plan(protocols: list[RailProtocol], data_dir: Path, jobs: int) -> list[tuple
 
 
 def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool, argv,
-              jobs: int) -> int:  # fmt: skip
+              jobs: int, wait: bool = False) -> int:  # fmt: skip
     """Plan, run the episodes not yet in ``<out>/results.csv``, write the reports (planning
-    and reports on ``jobs`` local processes); then each letter run into its own folder."""
+    and reports on ``jobs`` local processes); then each letter run into its own folder. The
+    folder is the sweep's from the planning to the reports (:class:`Run`; ``wait``: wait for
+    another job writing there)."""
+    rail_protocols = [p for p in sweep.protocols if isinstance(p, RailProtocol)]
+    table = ResultsTable(sweep.out / "results.csv", sweep_columns(rail_protocols), KEY_COLUMNS,
+                         is_crash=is_crash)  # fmt: skip
+    run = Run(table, sweep_order, command_line("sweep", argv), "episodes", force, kind="sweep",
+              wait=wait)  # fmt: skip
+    with run:
+        return _run_sweep(sweep, executor, executor_name, force, argv, jobs, run)
+
+
+def _run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool, argv,
+               jobs: int, run: Run) -> int:  # fmt: skip
     started = time.perf_counter()
     data_dir = rail_data.find_or_download(sweep.data_dir)
     rail_protocols = [p for p in sweep.protocols if isinstance(p, RailProtocol)]
     plans = dict(zip(rail_protocols, plan(rail_protocols, data_dir, jobs), strict=True))
     specs = [spec for protocol_specs, _ in plans.values() for spec in protocol_specs]
     planned = time.perf_counter() - started
-    table = ResultsTable(sweep.out / "results.csv", sweep_columns(rail_protocols), KEY_COLUMNS,
-                         is_crash=is_crash)  # fmt: skip
-    run = Run(table, sweep_order, command_line("sweep", argv), "episodes", force)
+    table = run.table
     keys = [table.key(spec.identity()) for spec in specs]
     todo = run.pending(keys)
     print(f"{len(specs)} episodes planned in {planned:.1f} s ({len(specs) - len(todo)} already "
@@ -141,9 +152,11 @@ def write_reports(sweep: Sweep, run: Run, current: list[dict], plans: dict, star
     index ``<out>/README.md``; ``plans`` are each RAIL protocol's (episodes, fits), ``started``
     the sweep's ``time.perf_counter()`` at its start and ``times`` the seconds of its phases so
     far. Returns the whole sweep's wall time, s."""
-    from experiments.reporting.rail import RunFacts, markdown_table, success_rows
+    from experiments.reporting.rail import RunFacts, computed_by_text, markdown_table, success_rows
 
     command = command_line("sweep", argv)
+    computed = run.computing_run(sweep.out, {"phases_seconds": {
+        k: round(v, 1) for k, v in times.items()}})  # fmt: skip
     work, sections, counts = [], [], defaultdict(int)
     for sweep_run in sweep.runs:
         by_folder = defaultdict(list)
@@ -157,8 +170,11 @@ def write_reports(sweep: Sweep, run: Run, current: list[dict], plans: dict, star
                 continue
             counts[folder] = len(rows)
             facts = RunFacts(command=command, groupings=protocols[0].groupings, jobs=jobs,
-                             mode=protocols[0].mode, elapsed=times["episodes"], ran=run.ran,
-                             other_versions=0)  # fmt: skip
+                             mode=protocols[0].mode,
+                             elapsed=computed.get("phases_seconds", {}).get("episodes", 0.0),
+                             ran=computed["ran"], other_versions=0,
+                             computed_by=None if computed["now"] else computed,
+                             ran_now=run.ran)  # fmt: skip
             folder_fits = {k: v for p in protocols for k, v in plans[p][1].items()}
             outcomes = [load_outcome(r, plot_data_path(sweep.out, run.table.key(r))) for r in rows]
             work.append((sweep.out / folder, protocols[0].skill, outcomes, folder_fits, facts))
@@ -174,18 +190,24 @@ def write_reports(sweep: Sweep, run: Run, current: list[dict], plans: dict, star
         log.error("the %s report failed: %s", work[index][0].name, reason)
     total = time.perf_counter() - started
     phases = ", ".join(f"{name} {seconds:.0f} s" for name, seconds in times.items())
+    took = f"the whole sweep took {total:.0f} s wall time ({phases}, the rest reports)"
+    if not computed["now"]:  # nothing ran: the timing of the run that computed the rows
+        phases = ", ".join(f"{name} {seconds:.0f} s"
+                           for name, seconds in computed.get("phases_seconds", {}).items())
+        took = (f"the rows were computed by {computed_by_text(computed, command)}: "
+                f"{computed['ran']} episodes run, {phases}")  # fmt: skip
     text = (
         f"# Sweep `{sweep.path.name}`\n\nRebuilt by `{command}`: "
         f"{sum(counts.values())} episodes ({', '.join(f'{s} {n}' for s, n in counts.items())}), "
-        f"{run.ran} run now on {executor_name}; the whole sweep took {total:.0f} s wall time "
-        f"({phases}, the rest reports). Rows in `results.csv`.\n\n"
+        f"{run.ran} run now on {executor_name}; {took}. Rows in `results.csv`.\n\n"
         + "\n\n".join(sections)
         + "\n"
     )
     write_text_atomically(sweep.out / "README.md", text)
     run.write_info(sweep.out, "sweep", argv, executor=executor_name,
                    episodes=sum(counts.values()),
-                   phases_seconds={k: round(v, 1) for k, v in times.items()})  # fmt: skip
+                   timing={"phases_seconds": {k: round(v, 1)
+                                              for k, v in times.items()}})  # fmt: skip
     return total
 
 
@@ -204,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: the "
                         "file's out, else runs/sweep/<file name>)")
     parser.add_argument("--force", action="store_true", help="rerun episodes already done")
+    parser.add_argument("--wait", action="store_true",
+                        help="if another job is writing the --out folder, wait for it to "
+                        "finish (default: stop with a message naming it)")  # fmt: skip
     return parser  # fmt: skip
 
 
@@ -217,7 +242,7 @@ def main(argv: list[str]) -> int:
     check_output_dir(sweep.out, "--out" if args.out is not None else f"{sweep.path}: out")
     executor, name = executor_from_args(args)
     try:
-        return run_sweep(sweep, executor, name, args.force, argv, args.jobs)
+        return run_sweep(sweep, executor, name, args.force, argv, args.jobs, args.wait)
     except ConnectionError as exc:  # the Ray cluster refused or dropped the connection
         raise UsageError(f"--executor ray: {str(exc).splitlines()[0]} (a cluster with token "
                          "authentication needs RAY_AUTH_MODE=token and its token here too)"

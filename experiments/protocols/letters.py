@@ -50,7 +50,7 @@ from experiments.running.episodes import (
 from experiments.running.executor import Executor, local_executor
 from experiments.running.provenance import command_line
 from experiments.running.results import ResultsTable
-from experiments.running.run import Run, RunOptions, is_crash
+from experiments.running.run import Run, RunOptions, capture_note, is_crash, tag_path
 from mcelmap.baselines import make_method
 from mcelmap.lasa import UnknownShapeError, load_shape, paper_constraints
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample
@@ -169,8 +169,6 @@ def run_letter(
     """Fit, draw and score the letter for each method; write the report in ``options.out``.
     Episodes already in its results.csv (same code) are skipped unless ``options.force``; they
     run on ``executor`` (default: ``options.jobs`` local processes)."""
-    specs, demos = plan(protocol)
-    specs = selection.select(options, specs)  # --record-episodes, --video
     table = ResultsTable(options.out / "results.csv", LETTER_COLUMNS, LETTER_KEY_COLUMNS,
                          is_crash=is_crash)  # fmt: skip
     argv = [*options.argv, *(["--out", str(options.out)] * ("--out" not in options.argv))]
@@ -180,9 +178,19 @@ def run_letter(
         return ranks.get(row["method"], len(ranks)), row["method"], row["code_version"]
 
     run = Run(table, order, command_line("rail", argv), "episodes", options.force,
-              options.drop_other_versions)  # fmt: skip
+              options.drop_other_versions, kind="letter", wait=options.wait)  # fmt: skip
+    with run:
+        return _run_letter(protocol, options, executor, run)
+
+
+def _run_letter(protocol: LetterProtocol, options: RunOptions, executor: Executor | None,
+                run: Run) -> int:  # fmt: skip
+    table = run.table
+    specs, demos = plan(protocol)
+    specs = selection.select(options, specs)  # --record-episodes, --video
     keys = [table.key({"letter": protocol.letter, **spec.identity()}) for spec in specs]
     todo = run.pending(keys)
+    capture_note(options, specs, todo, options.out)
 
     def scored(outcome: EpisodeOutcome) -> dict:
         ink = np.asarray(outcome.series.get("ink", np.zeros((0, 3))))
@@ -191,7 +199,7 @@ def run_letter(
     with RunCapture(options, "mcelmap-letters", any(specs[i].record for i in todo)) as capture:
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
                      executor or local_executor(options.jobs), f"{protocol.letter} on the board",
-                     on_outcome=capture.log, row_of=scored,
+                     on_outcome=tag_path(capture.log, capture.path), row_of=scored,
                      crash_of=lambda spec, reason: {**crash_row(spec, reason),
                                                     "letter": protocol.letter})  # fmt: skip
     run.finish()

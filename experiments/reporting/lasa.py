@@ -451,6 +451,11 @@ def protocol_section(folder: Path, protocol: str) -> tuple[str, list[dict], dict
         if "elapsed_seconds" in info
         else "run details not recorded"
     )
+    computed_by = info.get("computed_by")
+    if "this_run" in info and isinstance(computed_by, dict):  # the last run computed nothing
+        date = str(computed_by.get("date_utc", "")).replace("T", " ").replace("+00:00", " UTC")
+        run += (f" (of the run that computed the rows, on {date}; the last run, which ran none, "
+                "only rebuilt the report)")  # fmt: skip
     text = f"""## Protocol `{protocol}`
 
 `{info.get("command", f"python -m experiments.lasa{flag}")}` → `{protocol}/` ({len(shapes)}

@@ -34,10 +34,15 @@ class RunFacts:
         command: the command as typed (:func:`experiments.running.provenance.command_line`).
         groupings: the training groupings run (``--group``).
         jobs: worker processes; mode: "dynamic" or "kinematic".
-        elapsed: wall time of the episodes run now, s; ran: how many ran now (the others
-            came from earlier runs of the same code in the folder).
+        elapsed: wall time of the episodes of the run that computed the rows, s; ran: how
+            many that run ran (the others came from earlier runs of the same code in the
+            folder).
         other_versions: rows of other code kept in results.csv, left out of the report.
         record: the Rerun recording written, or None.
+        computed_by: None when this run computed the rows (``elapsed`` and ``ran`` are its
+            own); else the run that did, as ``run.json`` records it (``command``,
+            ``date_utc``: :meth:`experiments.running.run.Run.computing_run`), this run having
+            run ``ran_now`` episodes.
     """
 
     command: str
@@ -48,6 +53,29 @@ class RunFacts:
     ran: int
     other_versions: int = 0
     record: Path | None = None
+    computed_by: dict | None = None
+    ran_now: int = 0
+
+
+def computed_by_text(computed_by: dict, command: str | None = None) -> str:
+    """```<command>` on <date> UTC`` (``an earlier run of the same command on ...`` when it
+    is ``command``): the run that computed a folder's rows."""
+    date = str(computed_by.get("date_utc") or "an unknown date").replace("T", " ")
+    date = date.replace("+00:00", " UTC")
+    by = computed_by.get("command")
+    if by and by == command:
+        return f"an earlier run of the same command on {date}"
+    return f"{f'`{by}`' if by else 'an earlier run'} on {date}"
+
+
+def computed_text(computed_by: dict | None, ran_now: int, noun: str = "episodes",
+                  command: str | None = None) -> str:  # fmt: skip
+    """`` (... computed by `<command>` on <date>)`` when an earlier run computed the rows
+    (this one, ``command``, ran ``ran_now``, e.g. none), else ``""``."""
+    if not computed_by:
+        return ""
+    return (f" ({ran_now if ran_now else 'no'} {noun} run by this command; the figures are "
+            f"those of the run that computed the rows, {computed_by_text(computed_by, command)})")
 
 
 #: The groupings a report shows, in order: the protocol's, then ``""``, a run without
@@ -557,8 +585,10 @@ def _run_text(run: RunFacts, outcomes: list[EpisodeOutcome]) -> str:
     unplotted = (f" The figures leave out {missing} episodes whose plot data this folder does "
                  "not keep (`.episodes/` is not committed): rerun with `--force` to draw them."
                  ) if missing else ""  # fmt: skip
+    computed = computed_text(run.computed_by, run.ran_now, command=run.command)
     return (f"Rebuilt by `{run.command}`: {len(outcomes)} episodes{earlier}; {run.ran} run in "
-            f"{run.elapsed:.0f} s\nwall time, {run.jobs} processes, {run.mode} simulation; "
+            f"{run.elapsed:.0f} s\nwall time{computed}, "
+            f"{run.jobs} processes, {run.mode} simulation; "
             f"provenance (versions, machine,\ndate) in `run.json`.{kept}{unplotted}")  # fmt: skip
 
 

@@ -19,22 +19,39 @@ wrong:
   :data:`INTERRUPT_EXIT_STATUS`, through :func:`experiments.cli.job_main`).
 * **Versions.** :meth:`Run.finish` drops the rows of other code versions when asked, saves the
   table in the job's order and returns the rows of this code version, the ones a report shows.
+* **One writer per folder.** A run is a context manager: ``with run:`` takes the folder's
+  lock (:class:`experiments.running.lock.FolderLock`; a second job fails in one line naming
+  the holder, or waits with ``wait``) and checks the folder holds no other kind of job's
+  results (:func:`experiments.running.lock.check_job_kind`), then reads the table; the lock is
+  held for the whole run (planning, episodes, report) and let go however it ends.
+* **True messages in every phase.** Inside ``with run:``, Ctrl-C or SIGTERM while planning,
+  running the episodes or writing the report is a :class:`RunInterrupted` saying what is kept
+  and what to run next; a full disk (``ENOSPC``, ``EDQUOT``, ``EROFS``) is
+  :class:`OutputFull`, one line naming the path, saying every row written before is kept, and
+  the command that resumes.
 * **Provenance.** :meth:`Run.write_info` writes ``run.json`` (command, code version, machine,
-  the run's counts and times).
+  the run's counts and times). A rerun that ran nothing keeps the counts and times of the run
+  that computed the rows (``computed_by``, :meth:`Run.computing_run`), and says so.
 """
 
 from __future__ import annotations
 
+import datetime
+import errno
+import json
 import logging
+import signal
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from experiments.errors import JobError
 from experiments.recording.selection import EpisodeSelection
 from experiments.running.code_version import code_version
 from experiments.running.executor import INTERRUPT_EXIT_STATUS, Executor, Interrupted
-from experiments.running.provenance import write_run_info
+from experiments.running.lock import FolderLock, check_job_kind
+from experiments.running.provenance import command_line, write_run_info
 from experiments.running.results import ResultsTable
 
 log = logging.getLogger(__name__)
@@ -73,6 +90,7 @@ class RunOptions:
     force: bool = False
     drop_other_versions: bool = False
     argv: tuple[str, ...] = ()
+    wait: bool = False
 
 
 class RunInterrupted(Exception):
@@ -80,6 +98,63 @@ class RunInterrupted(Exception):
     how many and how to resume. The job exits with :data:`INTERRUPT_EXIT_STATUS`."""
 
     exit_status = INTERRUPT_EXIT_STATUS
+
+
+class OutputFull(JobError):
+    """A write under the run's folder or recording failed for want of space (or a read-only
+    mount); the message names the path and the command that resumes."""
+
+    exit_status = 1
+
+
+#: The errors of a full disk, a full quota and a read-only file system.
+FULL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM inside a run, handled as Ctrl-C is."""
+
+
+def _raise_terminated(_signum, _frame) -> None:
+    raise _Terminated("SIGTERM")
+
+
+def tag_path(function: Callable, path: Path | None) -> Callable:
+    """``function``, its ``OSError`` naming ``path`` when it names no file (a write to an open
+    file, e.g. a recording): so a full disk's message says where."""
+
+    def tagged(*args, **kwargs):
+        try:
+            return function(*args, **kwargs)
+        except OSError as exc:
+            if exc.filename is None and path is not None:
+                exc.filename = str(path)
+            raise
+
+    return tagged
+
+
+def capture_note(options: RunOptions, specs: Sequence, todo: Sequence[int], out: Path) -> None:
+    """Say in one line (a warning) when episodes chosen for ``--record``/``--video`` were
+    skipped as done: they are not captured; how to capture them."""
+    flags = " and ".join(f for f, v in (("--record", options.record),
+                                        ("--video", options.video)) if v is not None)  # fmt: skip
+    if not flags:
+        return
+    running = set(todo)
+    chosen = [i for i, spec in enumerate(specs) if spec.record or spec.video]
+    skipped = [i for i in chosen if i not in running]
+    if not skipped:
+        return
+    how = ("rerun with --force to run and capture them again, or with --record-episodes "
+           "SELECTION --force for a few")  # fmt: skip
+    if len(skipped) == len(chosen):
+        log.warning("%s: the %d episodes to capture are already done in %s and were skipped, so "
+                    "nothing was captured; %s", flags, len(chosen), out, how)  # fmt: skip
+    else:
+        log.warning("%s: %d of the %d episodes to capture are already done in %s and were "
+                    "skipped, so they were not captured; %s", flags, len(skipped), len(chosen),
+                    out, how)  # fmt: skip
 
 
 class Run:
@@ -92,6 +167,10 @@ class Run:
         noun: what the items are, in messages ("episodes", "shapes").
         force: rerun items whose rows are done.
         drop_other_versions: remove the rows of other code versions when finishing.
+        kind: the job's kind (``rail``, ``letter``, ``sweep``, ``lasa``): a folder holding
+            another kind's results is refused. None: not checked.
+        folder: the folder locked (default: the table's).
+        wait: wait for another job holding the folder instead of failing.
     """
 
     def __init__(
@@ -102,6 +181,9 @@ class Run:
         noun: str = "episodes",
         force: bool = False,
         drop_other_versions: bool = False,
+        kind: str | None = None,
+        folder: Path | None = None,
+        wait: bool = False,
     ) -> None:
         self.table = table
         self.order = order
@@ -113,6 +195,77 @@ class Run:
         #: How many items :meth:`execute` ran, and the wall time it took (s).
         self.ran = 0
         self.seconds = 0.0
+        self.kind = kind
+        self.folder = Path(folder) if folder is not None else table.path.parent
+        #: "planning", "episodes" or "reporting": what an interrupt stops.
+        self.phase = "planning"
+        self.lock = FolderLock(self.folder, resume_command, wait=wait)
+        self._sigterm = None
+        self._computing: dict[Path, dict] = {}
+
+    def __enter__(self) -> Run:
+        """Take the folder's lock, check the folder's job kind, read the table."""
+        self.lock.acquire()
+        try:
+            if self.kind is not None:
+                check_job_kind(self.folder, self.kind, self.lock.label)
+            self.table.load()
+        except OSError as exc:
+            self.lock.release()
+            if exc.errno in FULL_ERRNOS:
+                raise OutputFull(self._full_text(exc)) from None
+            raise
+        except BaseException:
+            self.lock.release()
+            raise
+        try:
+            self._sigterm = signal.signal(signal.SIGTERM, _raise_terminated)
+        except ValueError:  # not the main thread: SIGTERM keeps its handler
+            self._sigterm = None
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        try:
+            if self._sigterm is not None:
+                signal.signal(signal.SIGTERM, self._sigterm)
+                self._sigterm = None
+            if isinstance(exc, KeyboardInterrupt | Interrupted):
+                name = getattr(exc, "signal_name", None) or (
+                    "SIGTERM" if isinstance(exc, _Terminated) else "SIGINT")
+                raise RunInterrupted(self._interrupted_text(name)) from None
+            if isinstance(exc, OSError) and exc.errno in FULL_ERRNOS:
+                raise OutputFull(self._full_text(exc)) from None
+        finally:
+            self.lock.release()
+
+    def _interrupted_text(self, signal_name: str) -> str:
+        path = self.table.path
+        if self.phase == "planning":
+            return (f"interrupted ({signal_name}) while planning, before any {self.noun} ran: "
+                    f"nothing new was written to {path} (its earlier rows are kept). Start "
+                    f"again with:\n  {self.resume_command}")  # fmt: skip
+        if self.phase == "episodes":
+            return (f"interrupted ({signal_name}) while running the {self.noun}: every one "
+                    f"finished is kept in {path}; the report was not rebuilt. Resume with:\n  "
+                    f"{self.resume_command}")  # fmt: skip
+        return (f"interrupted ({signal_name}) while writing the report: every {self.noun[:-1]} "
+                f"row is saved in {path} ({self.ran} run now), but the report was not rebuilt. "
+                f"Rerun the same command to rebuild it (it skips every finished {self.noun[:-1]}"
+                f"):\n  {self.resume_command}")  # fmt: skip
+
+    def _full_text(self, exc: OSError) -> str:
+        where = exc.filename or f"under {self.folder}"
+        kept = {
+            "planning": f"no {self.noun} ran and the rows already in {self.table.path} are kept",
+            "episodes": f"every row written before is kept in {self.table.path}",
+            "reporting": f"every row is saved in {self.table.path}, but the report was not "
+                         "rebuilt",
+        }[self.phase]  # fmt: skip
+        doing = {"planning": "planning", "episodes": f"running the {self.noun}",
+                 "reporting": "writing the report"}[self.phase]  # fmt: skip
+        return (f"cannot write {where}: {exc.strerror or exc} (while {doing}); {kept}. Free "
+                f"space (or make it writable) and resume with: "
+                f"{self.resume_command}")  # fmt: skip
 
     def done(self, key: tuple[str, ...]) -> bool:
         """Whether the row of ``key`` is finished here (and ``force`` is off)."""
@@ -140,12 +293,19 @@ class Run:
         ``on_result(index, result)`` adds each result's rows, ``on_crash(index, reason)`` its
         crash rows. Raises :class:`RunInterrupted` after a signal, every finished row saved."""
         started = time.perf_counter()
+        self.phase = "episodes"
         self.table.path.parent.mkdir(parents=True, exist_ok=True)
         try:
             with self.table:
                 executor(function, list(tasks), on_result, on_crash, desc)
         except Interrupted as stop:
-            self.table.save(self.order)
+            try:
+                self.table.save(self.order)
+            except OSError as exc:
+                if exc.errno not in FULL_ERRNOS:
+                    raise
+                log.warning("%s was not sorted (%s): its rows are all there",
+                            self.table.path, exc.strerror)  # fmt: skip
             raise RunInterrupted(
                 f"interrupted ({stop.signal_name}): {stop.finished} of {stop.total} {self.noun} "
                 f"finished and kept in {self.table.path}; the report was not rebuilt. Resume "
@@ -154,9 +314,11 @@ class Run:
         finally:
             self.seconds += time.perf_counter() - started
         self.ran += len(tasks)
+        self.phase = "reporting"
 
     def finish(self) -> list[dict[str, str]]:
         """Drop other versions if asked, save in order; the rows of this code, in order."""
+        self.phase = "reporting"
         if self.drop_other_versions:
             dropped = self.table.drop_other_versions(self.version)
             log.warning("dropped %d rows of other code versions from %s", dropped,
@@ -173,8 +335,51 @@ class Run:
         """How many rows of the table other code versions made."""
         return len(self.table.rows) - len(self.current_rows())
 
-    def write_info(self, folder: Path, job: str, argv: Sequence[str], **details) -> dict:
-        """``folder/run.json``: the provenance of this run, its counts and ``details``."""
-        return write_run_info(folder, job, list(argv), elapsed_seconds=round(self.seconds, 1),
-                              ran=self.ran, other_versions=self.other_versions,
-                              **details)  # fmt: skip
+    def computing_run(self, folder: Path | None = None, timing: dict | None = None) -> dict:
+        """The run that computed the rows of ``folder`` (default the run's): this one if it ran
+        any (``now`` True), else the last one that did, as ``folder/run.json`` records it
+        (``now`` False). Keys: ``command`` (None: this run's), ``date_utc``, ``ran``,
+        ``elapsed_seconds``, ``now``, and a run's own ``timing`` (e.g. a sweep's phases)."""
+        folder = Path(folder) if folder is not None else self.folder
+        if folder in self._computing:
+            return self._computing[folder]
+        computed = {"command": None, "date_utc": None, "ran": self.ran,
+                    "elapsed_seconds": round(self.seconds, 1), "now": True,
+                    **(timing or {})}  # fmt: skip
+        if self.ran == 0:
+            try:
+                info = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                info = {}
+            earlier = info.get("computed_by") if isinstance(info, dict) else None
+            if not isinstance(earlier, dict) and isinstance(info, dict) and info.get("ran"):
+                earlier = {"command": info.get("command"), "date_utc": info.get("date_utc"),
+                           "ran": info.get("ran"),
+                           "elapsed_seconds": info.get("elapsed_seconds"),
+                           **({"phases_seconds": info["phases_seconds"]}
+                              if "phases_seconds" in info else {})}  # fmt: skip
+            if isinstance(earlier, dict) and earlier.get("ran"):
+                computed = {**earlier, "now": False}
+        self._computing[folder] = computed
+        return computed
+
+    def write_info(self, folder: Path, job: str, argv: Sequence[str], timing: dict | None = None,
+                   **details) -> dict:  # fmt: skip
+        """``folder/run.json``: the provenance of this run, its counts and ``details``. Its
+        ``ran`` and ``elapsed_seconds`` (and ``timing``, e.g. a sweep's ``phases_seconds``)
+        are those of the run that computed the rows (:meth:`computing_run`, also in
+        ``computed_by``): a rerun that ran nothing keeps the figures of the one that did, and
+        records its own in ``this_run``."""
+        computed = dict(self.computing_run(folder, timing))
+        now = computed.pop("now")
+        if now:
+            computed["command"] = command_line(job, list(argv))
+            computed["date_utc"] = datetime.datetime.now(datetime.UTC).isoformat(
+                timespec="seconds")
+        figures = {k: v for k, v in computed.items() if k not in ("command", "date_utc")}
+        this_run = {} if now else {"this_run": {"ran": self.ran,
+                                                "elapsed_seconds": round(self.seconds, 1),
+                                                **(timing or {})}}  # fmt: skip
+        return write_run_info(folder, job, list(argv), **figures, job_kind=self.kind,
+                              other_versions=self.other_versions, computed_by=computed,
+                              **this_run, **details)  # fmt: skip
