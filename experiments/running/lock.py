@@ -145,8 +145,9 @@ class FolderLock:
         stale = read_holder(self.path)
         if stale and not (stale.get("host") == socket.gethostname()
                           and stale.get("pid") == os.getpid()):  # fmt: skip
-            gone = ("that process is gone" if stale.get("host") != socket.gethostname()
-                    or not _alive(int(stale.get("pid", 0) or 0)) else "it no longer holds it")
+            here = stale.get("host") == socket.gethostname()
+            gone = ("that process is gone" if here and not _alive(int(stale.get("pid") or 0))
+                    else "it no longer holds the lock")  # fmt: skip
             log.warning("%s: took over the lock left by %s (%s)", self.label, _describe(stale),
                         gone)  # fmt: skip
         record = {"pid": os.getpid(), "host": socket.gethostname(), "command": self.command,

@@ -205,7 +205,12 @@ class Run:
 
     def __enter__(self) -> Run:
         """Take the folder's lock, check the folder's job kind, read the table."""
-        self.lock.acquire()
+        try:
+            self.lock.acquire()
+        except KeyboardInterrupt:  # while waiting for another job (--wait)
+            raise RunInterrupted(f"interrupted while waiting for {self.lock.label} to be free: "
+                                 f"nothing ran. Start again with:\n  {self.resume_command}"
+                                 ) from None  # fmt: skip
         try:
             if self.kind is not None:
                 check_job_kind(self.folder, self.kind, self.lock.label)

@@ -486,3 +486,18 @@ def test_lasa_keeps_its_timing_and_refuses_a_held_folder(tmp_path, capsys):
         lasa.main(argv)
     assert info.value.code == 2
     assert f"--out {tmp_path} is being written by pid {os.getpid()}" in capsys.readouterr().err
+
+
+def test_ctrl_c_while_waiting_for_the_folder_says_nothing_ran(tmp_path, monkeypatch):
+    from experiments.running import lock
+
+    def interrupted(_seconds):
+        raise KeyboardInterrupt
+
+    with FolderLock(tmp_path, "the first job"):
+        run = _fake_run(tmp_path)
+        run.lock.wait = True
+        monkeypatch.setattr(lock.time, "sleep", interrupted)
+        with pytest.raises(RunInterrupted) as info, run:
+            pass
+    assert f"while waiting for --out {tmp_path} to be free: nothing ran" in str(info.value)
