@@ -190,7 +190,18 @@ def recorded_kind(folder: Path) -> str | None:
     info = read_holder(folder / "run.json")  # the same: a JSON object or {}
     if info.get("job_kind") in JOB_KINDS:
         return info["job_kind"]
-    words = str(info.get("command", "")).split()
+    kind = _command_kind(str(info.get("command", "")))
+    if kind is None:  # LASA keeps its run.json in each part's folder
+        parts = (_command_kind(str(read_holder(p).get("command", "")))
+                 for p in sorted(folder.glob("*/run.json")))  # fmt: skip
+        kind = "lasa" if "lasa" in parts else None
+    return kind
+
+
+def _command_kind(command: str) -> str | None:
+    """The kind of job a recorded command ran (``python -m experiments.<job>`` or ``mcelmap
+    <job>``; ``rail --letter`` is a letter job)."""
+    words = command.split()
     for job in ("sweep", "lasa", "rail"):
         if f"experiments.{job}" in words or job in words[1:2]:
             return "letter" if job == "rail" and "--letter" in words else job

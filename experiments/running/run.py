@@ -146,8 +146,9 @@ def capture_note(options: RunOptions, specs: Sequence, todo: Sequence[int], out:
     skipped = [i for i in chosen if i not in running]
     if not skipped:
         return
-    how = ("rerun with --force to run and capture them again, or with --record-episodes "
-           "SELECTION --force for a few")  # fmt: skip
+    how = ("rerun with --force to run them again and capture them (--force reruns every "
+           "episode planned; with --record-episodes SELECTION --force only the selection is "
+           "captured)")  # fmt: skip
     if len(skipped) == len(chosen):
         log.warning("%s: the %d episodes to capture are already done in %s and were skipped, so "
                     "nothing was captured; %s", flags, len(chosen), out, how)  # fmt: skip

@@ -112,6 +112,12 @@ def test_a_folder_holds_one_kind_of_jobs_results(tmp_path):
     (old / "run.json").write_text(json.dumps({"command": "python -m experiments.lasa --quick"}))
     with pytest.raises(FolderOfAnotherJob):
         check_job_kind(old, "rail")
+    committed_lasa = tmp_path / "lasa"
+    (committed_lasa / "paper").mkdir(parents=True)
+    (committed_lasa / "paper/results.csv").write_text("protocol\n")
+    (committed_lasa / "paper/run.json").write_text(json.dumps({"command": "mcelmap lasa"}))
+    with pytest.raises(FolderOfAnotherJob):
+        check_job_kind(committed_lasa, "sweep")
     letters = tmp_path / "letters"
     letters.mkdir()
     (letters / "results.csv").write_text("letter\n")
@@ -414,7 +420,7 @@ def test_record_on_a_finished_run_says_nothing_was_captured(tmp_path, capsys, ca
     assert len(warning) == 1 and "\n" not in warning[0]
     assert warning[0].startswith("--record: the 2 episodes to capture are already done in ")
     assert "rerun with --force" in warning[0]
-    assert "--record-episodes SELECTION --force" in warning[0]
+    assert "with --record-episodes SELECTION --force only the selection" in warning[0]
     caplog.clear()
     assert rail.main(_smoke(out, "--record", str(record), "--force")) == 0
     assert record.exists() and "nothing was captured" not in caplog.text
