@@ -255,9 +255,9 @@ class Run:
                     f"finished is kept in {path}; the report was not rebuilt. Resume with:\n  "
                     f"{self.resume_command}")  # fmt: skip
         return (f"interrupted ({signal_name}) while writing the report: every {self.noun[:-1]} "
-                f"row is saved in {path} ({self.ran} run now), but the report was not rebuilt. "
-                f"Rerun the same command to rebuild it (it skips every finished {self.noun[:-1]}"
-                f"):\n  {self.resume_command}")  # fmt: skip
+                f"row is saved in {path} ({self.ran} run now), but the report was not (fully) "
+                f"rebuilt. Rerun the same command to rebuild it (it skips every finished "
+                f"{self.noun[:-1]}):\n  {self.resume_command}")  # fmt: skip
 
     def _full_text(self, exc: OSError) -> str:
         where = exc.filename or f"under {self.folder}"
@@ -265,7 +265,7 @@ class Run:
             "planning": f"no {self.noun} ran and the rows already in {self.table.path} are kept",
             "episodes": f"every row written before is kept in {self.table.path}",
             "reporting": f"every row is saved in {self.table.path}, but the report was not "
-                         "rebuilt",
+                         "(fully) rebuilt",
         }[self.phase]  # fmt: skip
         doing = {"planning": "planning", "episodes": f"running the {self.noun}",
                  "reporting": "writing the report"}[self.phase]  # fmt: skip

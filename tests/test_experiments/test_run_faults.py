@@ -274,7 +274,7 @@ def test_an_interrupt_while_reporting_says_every_row_is_saved(tmp_path, stop):
         raise stop  # the report is being written (a sweep: its reports' process pool)
     message = str(info.value)
     assert "while writing the report: every item row is saved" in message
-    assert "the report was not rebuilt" in message
+    assert "the report was not (fully) rebuilt" in message
     assert "Rerun the same command to rebuild it (it skips every finished item)" in message
     assert [r["item"] for r in _rows(tmp_path / "results.csv")] == ["1"]
 
@@ -507,3 +507,27 @@ def test_ctrl_c_while_waiting_for_the_folder_says_nothing_ran(tmp_path, monkeypa
         with pytest.raises(RunInterrupted) as info, run:
             pass
     assert f"while waiting for --out {tmp_path} to be free: nothing ran" in str(info.value)
+
+
+@needs_data
+@pytest.mark.parametrize("phase", ["planning", "reporting"])
+def test_ctrl_c_in_a_job_says_what_is_true_in_its_phase(tmp_path, capsys, monkeypatch, phase):
+    from experiments.protocols import rail as protocol_rail
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    out = tmp_path / "reach"
+    monkeypatch.setattr(*{"planning": (protocol_rail, "plan", interrupted),
+                          "reporting": (rail, "write_report", interrupted)}[phase])  # fmt: skip
+    assert rail.main(_smoke(out)) == 130
+    err = capsys.readouterr().err
+    resume = f"python -m experiments.rail {' '.join(_smoke(out))}"
+    if phase == "planning":
+        assert "interrupted (SIGINT) while planning, before any episodes ran" in err
+        assert not (out / "results.csv").exists()
+    else:
+        assert "while writing the report: every episode row is saved" in err
+        assert "Rerun the same command to rebuild it (it skips every finished episode)" in err
+        assert len(_rows(out / "results.csv")) == 2 and not (out / "README.md").exists()
+    assert err.rstrip().endswith(resume) and not (out / ".lock").exists()
