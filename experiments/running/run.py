@@ -212,6 +212,12 @@ class Run:
             raise RunInterrupted(f"interrupted while waiting for {self.lock.label} to be free: "
                                  f"nothing ran. Start again with:\n  {self.resume_command}"
                                  ) from None  # fmt: skip
+        except OSError as exc:  # the lock file itself cannot be written
+            self.lock.release()
+            if exc.errno in FULL_ERRNOS:
+                exc.filename = exc.filename or str(self.lock.path)
+                raise OutputFull(self._full_text(exc)) from None
+            raise
         try:
             if self.kind is not None:
                 check_job_kind(self.folder, self.kind, self.lock.label)

@@ -531,3 +531,18 @@ def test_ctrl_c_in_a_job_says_what_is_true_in_its_phase(tmp_path, capsys, monkey
         assert "Rerun the same command to rebuild it (it skips every finished episode)" in err
         assert len(_rows(out / "results.csv")) == 2 and not (out / "README.md").exists()
     assert err.rstrip().endswith(resume) and not (out / ".lock").exists()
+
+
+def test_a_full_disk_when_taking_the_lock_is_one_line(tmp_path, monkeypatch):
+    from experiments.running import lock
+
+    def full(*args):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(lock.os, "pwrite", full)
+    with pytest.raises(OutputFull) as info, _fake_run(tmp_path):
+        pass
+    message = str(info.value)
+    assert message.startswith(f"cannot write {tmp_path / '.lock'}: No space left on device "
+                              "(while planning); no items ran")  # fmt: skip
+    assert not (tmp_path / ".lock").exists()
