@@ -356,7 +356,7 @@ class Run:
         if folder in self._computing:
             return self._computing[folder]
         computed = {"command": None, "date_utc": None, "ran": self.ran,
-                    "elapsed_seconds": round(self.seconds, 1), "now": True,
+                    "elapsed_seconds": self.seconds, "now": True,
                     **(timing or {})}  # fmt: skip
         if self.ran == 0:
             try:
@@ -385,6 +385,7 @@ class Run:
         computed = dict(self.computing_run(folder, timing))
         now = computed.pop("now")
         if now:
+            computed["elapsed_seconds"] = round(self.seconds, 1)
             computed["command"] = command_line(job, list(argv))
             computed["date_utc"] = datetime.datetime.now(datetime.UTC).isoformat(
                 timespec="seconds")
