@@ -164,7 +164,7 @@ def run_experiment(args: argparse.Namespace, executor: Executor) -> int:
 
 def _run_experiment(args: argparse.Namespace, executor: Executor, run: Run,
                     shapes: tuple[str, ...], methods: tuple[str, ...]) -> int:  # fmt: skip
-    table, folder, (version,) = run.table, args.out / args.protocol, run.versions
+    table, folder, version = run.table, args.out / args.protocol, run.version
     keys = [(args.protocol, shape, m, version) for shape in shapes for m in methods]
     todo = set(run.pending(keys))
     items = []

@@ -208,6 +208,14 @@ class Run:
         self._sigterm = None
         self._computing: dict[Path, dict] = {}
 
+    @property
+    def version(self) -> str:
+        """The code version of this run's rows, for a run whose rows have one (not a sweep
+        over protocols with different plug-ins: :attr:`versions`)."""
+        if len(self.versions) != 1:
+            raise ValueError(f"this run's rows have {len(self.versions)} code versions")
+        return next(iter(self.versions))
+
     def __enter__(self) -> Run:
         """Take the folder's lock, check the folder's job kind, read the table."""
         try:
