@@ -134,6 +134,8 @@ def job_main(run: Callable[[list[str]], int]) -> Callable[[list[str] | None], in
     return main
 
 
+#: The default limit of a connection to a Ray cluster, s (``--connect-timeout``).
+CONNECT_TIMEOUT = 30.0
 _PLAIN_STRING = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-/]*")
 
 
@@ -278,21 +280,57 @@ def add_executor_arguments(parser: argparse.ArgumentParser) -> None:
                         "start a private Ray on this machine with --jobs CPUs)")
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                         help="local worker processes (or CPUs of a private Ray)")  # fmt: skip
+    parser.add_argument("--connect-timeout", type=float, default=CONNECT_TIMEOUT,
+                        metavar="SECONDS", help="with --address: give up on a cluster that does "
+                        "not take the connection within this long (Ray itself retries for "
+                        "minutes)")  # fmt: skip
 
 
-def executor_from_args(args: argparse.Namespace):
+def add_timeout_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--fit-timeout SECONDS`` and ``--episode-timeout SECONDS``: the time limits after
+    which a fit (a group's fit and its reproductions) or an episode is killed and its rows are
+    crash rows ``crashed: ... timed out after N s``, rerun on resume (0: no limit)."""
+    from experiments.protocols.rail import FIT_TIMEOUT
+    from experiments.running.episodes import EPISODE_TIMEOUT
+
+    parser.add_argument("--fit-timeout", type=float, default=FIT_TIMEOUT, metavar="SECONDS",
+                        help="kill a fit (a training group's fit and reproductions) after this "
+                        "long; its episodes are crash rows 'fit timed out after N s' (0: no "
+                        "limit; the longest fit of the full benchmark takes 1.2 s)")  # fmt: skip
+    parser.add_argument("--episode-timeout", type=float, default=EPISODE_TIMEOUT,
+                        metavar="SECONDS", help="kill an episode after this long; its row is a "
+                        "crash row 'timed out after N s', rerun on resume (0: no limit; the "
+                        "longest episode of the full benchmark takes 0.53 s)")  # fmt: skip
+
+
+def timeouts_from_args(args: argparse.Namespace) -> tuple[float | None, float | None]:
+    """The (fit, episode) time limits of :func:`add_timeout_arguments`' flags, s (None: no
+    limit); a negative or non-finite one is a :class:`UsageError`."""
+    limits = []
+    for flag, value in (("--fit-timeout", args.fit_timeout),
+                        ("--episode-timeout", args.episode_timeout)):  # fmt: skip
+        if not value >= 0 or value == float("inf"):
+            raise UsageError(f"{flag} must be a number of seconds >= 0 (0: no limit), got {value}")
+        limits.append(value or None)
+    return limits[0], limits[1]
+
+
+def executor_from_args(args: argparse.Namespace, timeout: float | None = None):
     """The executor the flags of :func:`add_executor_arguments` ask for and its description:
-    the local process pool, or a Ray cluster (checked to answer before any work). Bad flags,
-    a missing Ray or a head that does not answer are a :class:`UsageError`."""
+    the local process pool, or a Ray cluster (checked to answer, within ``--connect-timeout``,
+    before any work), each task stopped after ``timeout`` s. Bad flags, a missing Ray or a
+    head that does not answer are a :class:`UsageError`."""
     from experiments.running.executor import local_executor
 
     if args.jobs < 1:
         raise UsageError(f"--jobs must be >= 1, got {args.jobs}")
     if args.address is not None and args.executor != "ray":
         raise UsageError("--address needs --executor ray")
+    if not args.connect_timeout > 0:
+        raise UsageError(f"--connect-timeout must be > 0 s, got {args.connect_timeout}")
     if args.executor != "ray":
-        return local_executor(args.jobs), f"{args.jobs} local processes"
-    from experiments.running.ray_executor import RayUnavailable, import_ray, ray_executor
+        return local_executor(args.jobs, timeout), f"{args.jobs} local processes"
+    from experiments.running.ray_executor import RayUnavailable, import_ray, probe, ray_executor
 
     address = args.address or "local"
     try:
@@ -301,8 +339,12 @@ def executor_from_args(args: argparse.Namespace):
         raise UsageError(f"--executor ray: {exc}") from None
     if address != "local":
         _check_reachable(address)
+        try:
+            probe(address, args.connect_timeout)
+        except ConnectionError as exc:
+            raise UsageError(f"--address {address}: {exc}") from None
     cpus = f"{args.jobs} CPUs" if address == "local" else "its CPUs"
-    return ray_executor(address, args.jobs), f"Ray at {address} ({cpus})"
+    return ray_executor(address, args.jobs, timeout), f"Ray at {address} ({cpus})"
 
 
 def _check_reachable(address: str) -> None:

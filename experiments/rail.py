@@ -41,7 +41,15 @@ import os
 from pathlib import Path
 
 from envs import UnknownSkillError, get_skill, skill_names
-from experiments.cli import HelpFormatter, UsageError, job_main, parse_ids, parse_method_specs
+from experiments.cli import (
+    HelpFormatter,
+    UsageError,
+    add_timeout_arguments,
+    job_main,
+    parse_ids,
+    parse_method_specs,
+    timeouts_from_args,
+)
 from experiments.data import rail as rail_data
 from experiments.protocols import benchmark
 from experiments.protocols import rail as protocol_rail
@@ -83,7 +91,8 @@ def run_job(protocol: RailProtocol, options: RunOptions) -> int:
     data_dir = rail_data.find_or_download(options.data_dir)
     demos = rail_data.load_skill(data_dir, get_skill(protocol.skill).data,
                                  users=protocol.loaded_users)  # fmt: skip
-    specs, fits = protocol_rail.plan(protocol, demos)
+    specs, fits = protocol_rail.plan(protocol, demos,
+                                     local_executor(options.jobs, options.fit_timeout))
     specs = selection.select(options, specs)
     table = ResultsTable(options.out / "results.csv", result_columns(protocol.skill), KEY_COLUMNS,
                          is_crash=is_crash)  # fmt: skip
@@ -94,7 +103,8 @@ def run_job(protocol: RailProtocol, options: RunOptions) -> int:
     with RunCapture(options, f"mcelmap-rail-{protocol.skill}",
                             any(specs[i].record for i in todo)) as capture:  # fmt: skip
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
-                     local_executor(options.jobs), f"{protocol.skill} episodes",
+                     local_executor(options.jobs, options.episode_timeout),
+                     f"{protocol.skill} episodes",
                      on_outcome=capture.log)  # fmt: skip
     current = run.finish()
     # The report is of every row the current code made here, this run's and earlier ones'.
@@ -238,6 +248,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--orientation", default=DEFAULTS["orientation"], choices=ORIENTATIONS,
                         help="tool orientation: straight down, or the demonstration's "
                         "(slerp of its raw end-effector quaternions)")  # fmt: skip
+    add_timeout_arguments(parser)
     parser.add_argument("--letter", help="with --skill write: a LASA shape drawn on the board")
     parser.add_argument(
         "--force", action="store_true", help="rerun episodes already in results.csv (default: skip)"
@@ -306,6 +317,7 @@ def parse_options(argv: list[str]) -> tuple[RailProtocol | LetterProtocol, RunOp
     args = parser.parse_args(argv)
     _check(args)
     protocol = parse_protocol(args)
+    fit_timeout, episode_timeout = timeouts_from_args(args)
     options = RunOptions(
         out=args.out or default_out(protocol),
         data_dir=args.data_dir,
@@ -316,6 +328,8 @@ def parse_options(argv: list[str]) -> tuple[RailProtocol | LetterProtocol, RunOp
         force=args.force,
         drop_other_versions=args.drop_other_versions,
         argv=tuple(argv),
+        fit_timeout=fit_timeout,
+        episode_timeout=episode_timeout,
     )
     check_output_dir(options.out, "--out")
     if options.record is not None:

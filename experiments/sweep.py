@@ -6,7 +6,8 @@
 (:mod:`experiments.protocols.benchmark`). The file's keys: :mod:`experiments.protocols.sweep`.
 
 Every RAIL protocol of the file (one per run, skill and seed) is planned as the RAIL job plans
-it (:func:`experiments.protocols.rail.plan`, each in a local worker process), and every
+it (:func:`experiments.protocols.rail.plan`: every fit of the sweep in a local worker process,
+with the time limit ``--fit-timeout``; a method that fails is its own crash rows), and every
 episode of the sweep goes to one executor: the local process pool (``--executor local``, the
 default) or the Ray cluster at ``--address`` (``--executor ray``;
 :mod:`experiments.running.ray_executor`), which gives the same rows. Rows go to
@@ -34,17 +35,25 @@ from experiments.cli import (
     HelpFormatter,
     UsageError,
     add_executor_arguments,
+    add_timeout_arguments,
     executor_from_args,
     job_main,
+    timeouts_from_args,
 )
 from experiments.data import rail as rail_data
+from experiments.data.rail import RailDataError
 from experiments.protocols import rail as protocol_rail
 from experiments.protocols.letters import LetterProtocol, run_letter
-from experiments.protocols.rail import RailProtocol
+from experiments.protocols.rail import FIT_TIMEOUT, ProtocolError, RailProtocol
 from experiments.protocols.sweep import SHIPPED, Sweep, SweepFileError, load_sweep, sweep_file
 from experiments.running.episode_row import BASE_COLUMNS, KEY_COLUMNS
-from experiments.running.episodes import EpisodeSpec, load_outcome, plot_data_path, run_episodes
-from experiments.running.executor import Executor, run_tasks
+from experiments.running.episodes import (
+    EPISODE_TIMEOUT,
+    load_outcome,
+    plot_data_path,
+    run_episodes,
+)
+from experiments.running.executor import Executor, local_executor, run_tasks
 from experiments.running.files import write_text_atomically
 from experiments.running.outputs import check_output_dir
 from experiments.running.provenance import command_line
@@ -71,43 +80,56 @@ def sweep_order(row: dict) -> tuple:
     return (row["skill"], row["seed"], *protocol_rail.result_order(row))
 
 
-def _plan_one(job: tuple[RailProtocol, Path]) -> tuple[list[EpisodeSpec], dict]:
-    """The episodes and fits of one protocol of a sweep (run in a worker process)."""
-    protocol, data_dir = job
-    demos = rail_data.load_skill(data_dir, get_skill(protocol.skill).data,
-                                 users=protocol.loaded_users)  # fmt: skip
-    return protocol_rail.plan(protocol, demos)
-
-
-def plan(protocols: list[RailProtocol], data_dir: Path, jobs: int) -> list[tuple[list, dict]]:
-    """Each protocol's episodes and fits, each protocol fitted and planned in one of ``jobs``
-    local processes."""
-    work = [(protocol, data_dir) for protocol in protocols]
-    planned: dict[int, tuple[list[EpisodeSpec], dict]] = {}
-    failures: dict[int, str] = {}
-    run_tasks(_plan_one, work, jobs, planned.__setitem__, failures.__setitem__,
-              desc="planning (fits)")  # fmt: skip
-    if failures:
-        index, reason = min(failures.items())
-        protocol = protocols[index]
-        raise PlanningError(f"planning {protocol.skill}, seed {protocol.seed} failed: {reason}")
-    return [planned[i] for i in range(len(work))]
+def plan(protocols: list[RailProtocol], data_dir: Path,
+         executor: Executor) -> list[tuple[list, dict]]:  # fmt: skip
+    """Each protocol's episodes and fits: every fit of the sweep on ``executor`` (the local
+    process pool with the fit time limit: :func:`experiments.protocols.rail.run_fits`); a
+    method that fails gives its episodes with the reason. Each skill's data is read once per
+    set of users; a protocol the data cannot plan is a :class:`PlanningError`."""
+    data: dict[tuple, list] = {}
+    planned = []
+    for protocol in protocols:
+        users = protocol.loaded_users
+        key = (protocol.skill, None if users is None else tuple(users))
+        try:
+            if key not in data:
+                data[key] = rail_data.load_skill(data_dir, get_skill(protocol.skill).data,
+                                                 users=users)  # fmt: skip
+            planned.append(protocol_rail.fit_plan(protocol, data[key]))
+        except (RailDataError, ProtocolError) as exc:
+            raise PlanningError(f"planning {protocol.skill}, seed {protocol.seed} failed: {exc}"
+                                ) from None  # fmt: skip
+    tasks = [protocol_rail.fit_tasks(p, fits) for p, fits in zip(protocols, planned, strict=True)]
+    outcomes = iter(protocol_rail.run_fits([t for ts in tasks for t in ts], executor))
+    return [protocol_rail.assemble(p, fits, [next(outcomes) for _ in fits])
+            for p, fits in zip(protocols, planned, strict=True)]  # fmt: skip
 
 
 def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool, argv,
-              jobs: int) -> int:  # fmt: skip
-    """Plan, run the episodes not yet in ``<out>/results.csv``, write the reports (planning
-    and reports on ``jobs`` local processes); then each letter run into its own folder."""
+              jobs: int, fit_timeout: float | None = FIT_TIMEOUT,
+              episode_timeout: float | None = EPISODE_TIMEOUT) -> int:  # fmt: skip
+    """Plan, run the episodes not yet in ``<out>/results.csv``, write the reports (fits and
+    reports on ``jobs`` local processes, each fit stopped after ``fit_timeout`` s); then each
+    letter run into its own folder. Each distinct protocol and episode runs once."""
     started = time.perf_counter()
+    if sweep.data_dir is not None and not sweep.data_dir.is_dir():
+        raise SweepFileError(f"{sweep.path}: data_dir {sweep.data_dir}: no such directory "
+                             "(a relative data_dir is relative to the file's folder)")  # fmt: skip
     data_dir = rail_data.find_or_download(sweep.data_dir)
-    rail_protocols = [p for p in sweep.protocols if isinstance(p, RailProtocol)]
-    plans = dict(zip(rail_protocols, plan(rail_protocols, data_dir, jobs), strict=True))
-    specs = [spec for protocol_specs, _ in plans.values() for spec in protocol_specs]
-    planned = time.perf_counter() - started
+    rail_protocols = list(dict.fromkeys(p for p in sweep.protocols if isinstance(p, RailProtocol)))
+    print(f"planning {len(rail_protocols)} RAIL protocols: fitting each method per training "
+          f"group on {jobs} local processes", file=sys.stderr)  # fmt: skip
+    fitted = plan(rail_protocols, data_dir, local_executor(jobs, fit_timeout))
+    plans = dict(zip(rail_protocols, fitted, strict=True))
     table = ResultsTable(sweep.out / "results.csv", sweep_columns(rail_protocols), KEY_COLUMNS,
                          is_crash=is_crash)  # fmt: skip
+    unique = {}  # an episode two protocols share runs once
+    for protocol_specs, _ in plans.values():
+        for spec in protocol_specs:
+            unique.setdefault(table.key(spec.identity()), spec)
+    keys, specs = list(unique), list(unique.values())
+    planned = time.perf_counter() - started
     run = Run(table, sweep_order, command_line("sweep", argv), "episodes", force)
-    keys = [table.key(spec.identity()) for spec in specs]
     todo = run.pending(keys)
     print(f"{len(specs)} episodes planned in {planned:.1f} s ({len(specs) - len(todo)} already "
           f"done); running {len(todo)} on {executor_name}", file=sys.stderr)  # fmt: skip
@@ -116,7 +138,8 @@ def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool,
     current = run.finish()
     for protocol in (p for p in sweep.protocols if isinstance(p, LetterProtocol)):
         folder = sweep.out / f"write_{protocol.letter}"
-        run_letter(protocol, RunOptions(out=folder, jobs=jobs, force=force, argv=tuple(argv)),
+        run_letter(protocol, RunOptions(out=folder, jobs=jobs, force=force, argv=tuple(argv),
+                                        fit_timeout=fit_timeout, episode_timeout=episode_timeout),
                    executor)  # fmt: skip
     times = {"planning and fits": planned, "episodes": run.seconds}
     total = write_reports(sweep, run, current, plans, started, times, executor_name, argv, jobs)
@@ -201,6 +224,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("sweep", type=sweep_file, help="the sweep file (TOML), or the name of "
                         f"one in experiments/sweeps/: {shipped}")  # fmt: skip
     add_executor_arguments(parser)
+    add_timeout_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: the "
                         "file's out, else runs/sweep/<file name>)")
     parser.add_argument("--force", action="store_true", help="rerun episodes already done")
@@ -215,9 +239,11 @@ def main(argv: list[str]) -> int:
     if args.out is not None:
         sweep = dataclasses.replace(sweep, out=args.out)
     check_output_dir(sweep.out, "--out" if args.out is not None else f"{sweep.path}: out")
-    executor, name = executor_from_args(args)
+    fit_timeout, episode_timeout = timeouts_from_args(args)
+    executor, name = executor_from_args(args, episode_timeout)
     try:
-        return run_sweep(sweep, executor, name, args.force, argv, args.jobs)
+        return run_sweep(sweep, executor, name, args.force, argv, args.jobs, fit_timeout,
+                         episode_timeout)  # fmt: skip
     except ConnectionError as exc:  # the Ray cluster refused or dropped the connection
         raise UsageError(f"--executor ray: {str(exc).splitlines()[0]} (a cluster with token "
                          "authentication needs RAY_AUTH_MODE=token and its token here too)"

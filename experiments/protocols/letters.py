@@ -25,7 +25,6 @@ duration of 1 (the LASA experiment's convention); plus the pen-on-board fraction
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +32,7 @@ import numpy as np
 from envs import get_skill
 from experiments.cli import MethodSpec
 from experiments.errors import UsageError
-from experiments.protocols.rail import DEFAULTS, MODES, N_NODES
+from experiments.protocols.rail import DEFAULTS, MODES, FitTask, run_fits
 from experiments.recording import selection
 from experiments.recording.capture import RunCapture
 from experiments.reporting.letters import number, write_letter_report
@@ -51,7 +50,6 @@ from experiments.running.executor import Executor, local_executor
 from experiments.running.provenance import command_line
 from experiments.running.results import ResultsTable
 from experiments.running.run import Run, RunOptions, is_crash
-from mcelmap.baselines import make_method
 from mcelmap.lasa import UnknownShapeError, load_shape, paper_constraints
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample
 
@@ -137,27 +135,31 @@ class LetterProtocol:
         return " ".join(parts + ["smoke"] * self.smoke)
 
 
-def plan(protocol: LetterProtocol) -> tuple[list[EpisodeSpec], list[np.ndarray]]:
+def plan(
+    protocol: LetterProtocol, executor: Executor | None = None
+) -> tuple[list[EpisodeSpec], list[np.ndarray]]:
     """One episode per method: fitted to the letter's demonstrations on the board, reproduced
-    with the paper's constraints; and the demonstrations (the scores' references)."""
+    with the paper's constraints (each in a worker process on ``executor``:
+    :func:`experiments.protocols.rail.run_fits`; a method that fails gives an episode with the
+    reason, :attr:`EpisodeSpec.fault`); and the demonstrations (the scores' references)."""
     demos = place_on_board(load_shape(protocol.letter))
     times = np.linspace(0.0, LETTER_DURATION, len(demos[0]))
-    constraints = paper_constraints(demos)
+    constraints = tuple(paper_constraints(demos))
+    tasks = [FitTask(method, tuple(demos), protocol.seed, (constraints,))
+             for method in protocol.methods]  # fmt: skip
     specs = []
-    for method in protocol.methods:
-        started = time.perf_counter()
-        model = make_method(method.name, n_nodes=N_NODES, seed=protocol.seed,
-                            params=method.kwargs)  # fmt: skip
-        model.fit(demos)
-        path = model.reproduce(constraints)
+    for method, outcome in zip(protocol.methods, run_fits(tasks, executor), strict=True):
+        path = outcome.path(0)
+        fault = path if isinstance(path, str) else ""
         specs.append(
             EpisodeSpec(
                 skill="write", placement=0, method=method.spec, params=method.params_json,
                 train_users=(), test_user=0, demo=0,
-                start_pose=0, path=path, obj=BOARD_POSE, demo_times=(times,), quats=None,
+                start_pose=0, path=np.zeros((0, 3)) if fault else path, obj=BOARD_POSE,
+                demo_times=(times,), quats=None,
                 demonstration=demos[0], mode=protocol.mode, smoke=protocol.smoke,
-                record=False, fit_seconds=time.perf_counter() - started, seed=protocol.seed,
-                code_version=code_version(),
+                record=False, fit_seconds=outcome.seconds, seed=protocol.seed,
+                code_version=code_version(), fault=fault,
             )
         )  # fmt: skip
     return specs, demos
@@ -169,7 +171,7 @@ def run_letter(
     """Fit, draw and score the letter for each method; write the report in ``options.out``.
     Episodes already in its results.csv (same code) are skipped unless ``options.force``; they
     run on ``executor`` (default: ``options.jobs`` local processes)."""
-    specs, demos = plan(protocol)
+    specs, demos = plan(protocol, local_executor(options.jobs, options.fit_timeout))
     specs = selection.select(options, specs)  # --record-episodes, --video
     table = ResultsTable(options.out / "results.csv", LETTER_COLUMNS, LETTER_KEY_COLUMNS,
                          is_crash=is_crash)  # fmt: skip
@@ -190,7 +192,8 @@ def run_letter(
 
     with RunCapture(options, "mcelmap-letters", any(specs[i].record for i in todo)) as capture:
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
-                     executor or local_executor(options.jobs), f"{protocol.letter} on the board",
+                     executor or local_executor(options.jobs, options.episode_timeout),
+                     f"{protocol.letter} on the board",
                      on_outcome=capture.log, row_of=scored,
                      crash_of=lambda spec, reason: {**crash_row(spec, reason),
                                                     "letter": protocol.letter})  # fmt: skip

@@ -20,14 +20,19 @@ both groupings fit one model over all its demonstrations (start group :data:`ALL
 
 Each method is fitted per group; then for every demonstration of the test users in that group
 it reproduces the skill with the initial node at the demonstration's start and the final node
-at its end (as the paper does). A test user whose demonstrations were not learned from is
-reproduced by the model of its own placement and start pose; its goal comes from the scene
-(:func:`scene_goal`).
+at its end (as the paper does). Each (group, method) is fitted and reproduced in a worker
+process (:func:`run_fits`, with a time limit), never in the job's own: a method that raises,
+returns None or a path that is not finite or not (M, 3), hangs or kills its process gives that
+group's episodes crash rows with the reason (``fit raised ValueError: ...``, ``reproduce
+returned None``, ``path has NaN``, ``fit timed out after 600 s``...) and the job goes on. A
+test user whose demonstrations were not learned from is reproduced by the model of its own
+placement and start pose; its goal comes from the scene (:func:`scene_goal`).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -41,6 +46,7 @@ from experiments.data.rail import Demonstration
 from experiments.errors import UsageError
 from experiments.running.code_version import code_version
 from experiments.running.episodes import EpisodeSpec
+from experiments.running.executor import Executor, local_executor
 from mcelmap import Constraint
 from mcelmap.baselines import PathMethod, make_method
 
@@ -54,6 +60,10 @@ GROUPINGS = ("start", "placement")
 ORIENTATIONS = ("down", "demo")
 #: The ``start_group`` of a model fitted over every start pose.
 ALL_STARTS = "all"
+#: The default time limit of one fit (a group's fit and its reproductions), s: the longest
+#: fit of the full benchmark took 1.2 s on a 2-core machine (MCCB, push), so a limit 500
+#: times that only stops a method that hangs.
+FIT_TIMEOUT = 600.0
 
 
 class ProtocolError(UsageError, ValueError):
@@ -184,18 +194,119 @@ def fit(method: MethodSpec, train: Sequence[Demonstration], seed: int) -> tuple[
     return model, time.perf_counter() - start
 
 
-def plan(
-    protocol: RailProtocol, demos: Sequence[Demonstration]
-) -> tuple[list[EpisodeSpec], dict[tuple, FitRecord]]:
-    """Fit each method per training group and reproduce from each test demonstration's start.
+@dataclass(frozen=True)
+class FitTask:
+    """One fit for a worker: ``method`` (``n_nodes`` nodes, ``seed``) fitted to ``demos``
+    (each (T, D)), then one reproduction per constraint list of ``constraints``."""
 
-    Returns the episodes, in plan order (grouping, placement, start group, method,
-    demonstration), and the fits keyed by :attr:`FitRecord.key`. Raises
-    :class:`ProtocolError` for a placement or training group the data does not have.
-    """
+    method: MethodSpec
+    demos: tuple[np.ndarray, ...]
+    seed: int
+    constraints: tuple[tuple[Constraint, ...], ...]
+    n_nodes: int = N_NODES
+
+
+@dataclass(frozen=True)
+class FitOutcome:
+    """What a fit gives back: the model (None if the fit failed), the fit's wall time (s; NaN
+    when the worker died or timed out), and per reproduction its path or, as a string, why
+    there is none (``fault``, if set, is the whole fit's and there are no paths)."""
+
+    model: PathMethod | None
+    seconds: float
+    paths: tuple[np.ndarray | str, ...] = ()
+    fault: str = ""
+
+    def path(self, index: int) -> np.ndarray | str:
+        """Reproduction ``index``'s path, or the reason it has none."""
+        return self.fault or self.paths[index]
+
+
+def _raised(what: str, exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{what} raised {type(exc).__name__}" + (f": {text[0][:300]}" if text else "")
+
+
+def path_problem(path: object, dims: int) -> str:
+    """Why ``path`` is not a reproduction of a ``dims``-D skill ("" if it is one: a finite
+    (M, dims) array, M >= 2)."""
+    if path is None:
+        return "reproduce returned None"
+    try:
+        array = np.asarray(path, dtype=float)
+    except (TypeError, ValueError):
+        return f"reproduce returned a {type(path).__name__}, not an array of points"
+    if array.ndim != 2 or array.shape[1] != dims:
+        return f"path has shape {array.shape}, expected (M, {dims})"
+    if len(array) < 2:
+        return f"path has {len(array)} point{'s' * (len(array) != 1)}, expected at least 2"
+    if np.isnan(array).any():
+        return "path has NaN"
+    if not np.isfinite(array).all():
+        return "path has inf"
+    return ""
+
+
+def fit_and_reproduce(task: FitTask) -> FitOutcome:
+    """Fit ``task``'s method and reproduce each of its constraint lists (in a worker process:
+    :func:`run_fits`); a failure is the outcome's reason, never an exception."""
+    start = time.perf_counter()
+    try:
+        model = make_method(task.method.name, n_nodes=task.n_nodes, seed=task.seed,
+                            params=task.method.kwargs)  # fmt: skip
+        model.fit(list(task.demos))
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a method's failure is its rows
+        return FitOutcome(None, time.perf_counter() - start, fault=_raised("fit", exc))
+    seconds = time.perf_counter() - start
+    dims = np.asarray(task.demos[0]).shape[1]
+    paths = []
+    for constraints in task.constraints:
+        try:
+            path = model.reproduce(list(constraints))
+        except (Exception, SystemExit) as exc:  # noqa: BLE001
+            paths.append(_raised("reproduce", exc))
+            continue
+        problem = path_problem(path, dims)
+        paths.append(problem or (path if isinstance(path, np.ndarray) else np.asarray(path, float)))
+    return FitOutcome(model, seconds, tuple(paths))
+
+
+def run_fits(tasks: Sequence[FitTask], executor: Executor | None = None) -> list[FitOutcome]:
+    """Each task's :class:`FitOutcome`, fitted on ``executor`` (default: one local worker
+    process with the limit :data:`FIT_TIMEOUT`); a worker that died or ran out of time is a
+    fault of its fit (``fit: worker exited with status 3``, ``fit timed out after 600 s``)."""
+    outcomes: dict[int, FitOutcome] = {}
+
+    def crashed(index: int, reason: str) -> None:
+        fault = f"fit {reason}" if reason.startswith("timed out") else f"fit: {reason}"
+        outcomes[index] = FitOutcome(None, math.nan, fault=fault)
+
+    executor = executor or local_executor(1, FIT_TIMEOUT)
+    executor(fit_and_reproduce, list(tasks), outcomes.__setitem__, crashed, "fits")
+    return [outcomes[i] for i in range(len(tasks))]
+
+
+@dataclass(frozen=True)
+class _GroupFit:
+    """A planned fit of a protocol: its training group, method, learned and tested
+    demonstrations, and each test's goal."""
+
+    grouping: str
+    placement: int
+    start_group: str
+    method: MethodSpec
+    train: tuple[Demonstration, ...]
+    tests: tuple[Demonstration, ...]
+    goals: tuple[np.ndarray, ...]
+    train_users: tuple[int, ...]
+
+
+def fit_plan(protocol: RailProtocol, demos: Sequence[Demonstration]) -> list[_GroupFit]:
+    """The fits ``protocol`` needs, in plan order (grouping, placement, start group, method).
+    Raises :class:`ProtocolError` for a placement or training group the data does not have."""
     train_users = set(protocol.users) if protocol.users else {d.user for d in demos}
     test_users = set(protocol.test_users) if protocol.test_users else train_users
-    specs, fits = [], {}
+    planned = []
     for grouping in protocol.groupings:
         for (placement, start_group), group in _groups(protocol, demos, grouping).items():
             train = tuple(d for d in group if d.user in train_users)
@@ -206,21 +317,61 @@ def plan(
                                     f"placement {placement}{where}")  # fmt: skip
             if protocol.smoke:
                 tests = tests[:SMOKE_EPISODES]
-            for method in protocol.methods:
-                model, seconds = fit(method, train, protocol.seed)
-                record = FitRecord(grouping, placement, start_group, method, model, train, seconds)
-                fits[record.key] = record
-                specs += [_episode(protocol, record, demo, train_users) for demo in tests]
+            goals = tuple(d.pos[-1] if d.user in train_users else scene_goal(train, d)
+                          for d in tests)  # fmt: skip
+            planned += [_GroupFit(grouping, placement, start_group, method, train, tuple(tests),
+                                  goals, tuple(sorted(train_users)))
+                        for method in protocol.methods]  # fmt: skip
+    return planned
+
+
+def fit_tasks(protocol: RailProtocol, planned: Sequence[_GroupFit]) -> list[FitTask]:
+    """The worker tasks of :func:`fit_plan`'s fits: each reproduces from its tests' starts to
+    their goals."""
+    return [FitTask(g.method, tuple(d.pos for d in g.train), protocol.seed,
+                    tuple((Constraint(0, d.pos[0]), Constraint(-1, goal))
+                          for d, goal in zip(g.tests, g.goals, strict=True)))
+            for g in planned]  # fmt: skip
+
+
+def assemble(
+    protocol: RailProtocol, planned: Sequence[_GroupFit], outcomes: Sequence[FitOutcome]
+) -> tuple[list[EpisodeSpec], dict[tuple, FitRecord]]:
+    """The episodes and the fits (the fitted ones) of :func:`fit_plan`'s fits and their
+    outcomes; an episode without a path carries the reason (:attr:`EpisodeSpec.fault`)."""
+    specs, fits = [], {}
+    for g, outcome in zip(planned, outcomes, strict=True):
+        record = FitRecord(g.grouping, g.placement, g.start_group, g.method, outcome.model,
+                           g.train, outcome.seconds)  # fmt: skip
+        if outcome.model is not None:
+            fits[record.key] = record
+        specs += [_episode(protocol, record, demo, g.train_users, outcome.path(i))
+                  for i, demo in enumerate(g.tests)]  # fmt: skip
     return specs, fits
 
 
+def plan(
+    protocol: RailProtocol, demos: Sequence[Demonstration], executor: Executor | None = None
+) -> tuple[list[EpisodeSpec], dict[tuple, FitRecord]]:
+    """Fit each method per training group and reproduce from each test demonstration's start.
+
+    Returns the episodes, in plan order (grouping, placement, start group, method,
+    demonstration), and the fits keyed by :attr:`FitRecord.key` (a failed fit has none; its
+    episodes carry the reason). The fits run on ``executor`` (:func:`run_fits`). Raises
+    :class:`ProtocolError` for a placement or training group the data does not have.
+    """
+    planned = fit_plan(protocol, demos)
+    return assemble(protocol, planned, run_fits(fit_tasks(protocol, planned), executor))
+
+
 def _episode(
-    protocol: RailProtocol, fit: FitRecord, demo: Demonstration, train_users: set[int]
+    protocol: RailProtocol, fit: FitRecord, demo: Demonstration, train_users: tuple[int, ...],
+    path: np.ndarray | str,
 ) -> EpisodeSpec:
-    """The episode reproducing ``demo``'s start with ``fit``'s model (to its own end if its user
-    is one of ``train_users``, else to the scene's goal)."""
-    goal = demo.pos[-1] if demo.user in train_users else scene_goal(fit.train, demo)
-    path = fit.model.reproduce([Constraint(0, demo.pos[0]), Constraint(-1, goal)])
+    """The episode reproducing ``demo``'s start with ``fit``'s model along ``path`` (to its own
+    end if its user is one of ``train_users``, else to the scene's goal), or, ``path`` a
+    string, the episode that failed for that reason."""
+    fault = path if isinstance(path, str) else ""
     return EpisodeSpec(
         skill=protocol.skill,
         placement=fit.placement,
@@ -229,7 +380,7 @@ def _episode(
         test_user=demo.user,
         demo=demo.demo,
         start_pose=demo.start_pose,
-        path=path,
+        path=np.zeros((0, 3)) if fault else path,
         obj=demo.obj,
         demo_times=tuple(d.time for d in fit.train),
         quats=demo.raw_quat if protocol.orientation == "demo" else None,
@@ -244,6 +395,7 @@ def _episode(
         params=fit.method.params_json,
         orientation=protocol.orientation,
         code_version=code_version(),
+        fault=fault,
     )
 
 

@@ -40,6 +40,10 @@ REPORT_RATE_HZ = 50.0
 #: Rate of the recorded steps of a Rerun recording (frame k: the first control step at or
 #: after k / RECORD_RATE_HZ s; the last step is recorded too).
 RECORD_RATE_HZ = 30.0
+#: The default time limit of one episode, s: the longest episode of the full benchmark took
+#: 0.53 s of wall time on a 2-core machine (WRITING, 15 s simulated), so a limit over 500
+#: times that only stops an episode that hangs.
+EPISODE_TIMEOUT = 300.0
 _ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
 
 
@@ -82,6 +86,10 @@ class EpisodeSpec:
     code_version: str = ""
     #: Folder to render the episode's MP4 into ("": no video); :mod:`experiments.recording.video`.
     video: str = ""
+    #: Why the method gave no path to run ("": it did, ``path``): ``fit raised ValueError: ...``,
+    #: ``reproduce returned None``, ``path has NaN``, ``fit timed out after 600 s``...; the
+    #: episode is not run, its row is a crash row with this reason.
+    fault: str = ""
 
     def identity(self) -> dict:
         """The row's identity fields (those of :class:`experiments.running.episode_row.EpisodeRow`
@@ -176,8 +184,15 @@ def _episode_config(spec: EpisodeSpec) -> envs.EpisodeConfig:
     return config
 
 
+class MethodFault(Exception):
+    """An episode whose method gave no path (:attr:`EpisodeSpec.fault`): its crash row."""
+
+
 def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
-    """Run one episode (in a worker process); never raises for a failed episode."""
+    """Run one episode (in a worker process); never raises for a failed episode (but raises
+    :class:`MethodFault` for one whose method gave no path)."""
+    if spec.fault:
+        raise MethodFault(spec.fault)
     orientations = None
     if spec.quats is not None:
         orientations = resample_quaternions(spec.quats, len(spec.path))
@@ -266,6 +281,7 @@ def run_episodes(
         on_outcome(outcome)
 
     def crashed(index: int, reason: str) -> None:
+        reason = specs[index].fault or reason  # a method's fault, not the episode's
         log.warning("%s: %s", specs[index].entity_path, reason)
         run.table.add(crash_of(specs[index], reason))
 

@@ -6,6 +6,9 @@ to the caller as soon as it arrives (the caller writes it down at once). What it
 * **One task's crash is that task's result.** An exception in the task, or the death of its
   worker (``kill -9``, a segfault in native code, the OOM killer), is reported through
   ``on_crash`` with the reason; a new worker takes the place of a dead one and the run goes on.
+* **A task has a time limit** (``timeout`` s, None: none). A task still running after it is
+  killed with its worker and reported through ``on_crash`` as ``"timed out after N s"``; a
+  new worker takes its place.
 * **Ctrl-C and SIGTERM stop cleanly.** The first stops dispatching, kills the running tasks'
   workers (a task is a simulation: finishing it could take minutes, and it will be rerun on
   resume), waits at most :data:`STOP_SECONDS` for them, and raises :class:`Interrupted`; every
@@ -31,6 +34,7 @@ import multiprocessing.connection
 import os
 import signal
 import sys
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -62,6 +66,7 @@ class _Worker:
     process: multiprocessing.Process
     connection: multiprocessing.connection.Connection
     task: int | None = None  # index of the running task, None when idle
+    started: float = 0.0  # time.monotonic() when the running task was sent
 
 
 @dataclass
@@ -137,6 +142,11 @@ def _exit_reason(process: multiprocessing.Process) -> str:
     return f"worker exited with status {code}"
 
 
+def timeout_reason(seconds: float) -> str:
+    """The reason of a task stopped at its time limit: ``"timed out after N s"``."""
+    return f"timed out after {seconds:g} s"
+
+
 def _start_worker(context, function: Callable) -> _Worker:
     parent_end, child_end = context.Pipe(duplex=True)
     process = context.Process(
@@ -169,8 +179,9 @@ class _Dispatcher:
     """The state of one :func:`run_tasks` call: who runs what, and what has come back."""
 
     def __init__(self, function, tasks, jobs, on_result, on_crash, stop: _StopRequest,
-                 desc: str) -> None:  # fmt: skip
+                 desc: str, timeout: float | None = None) -> None:  # fmt: skip
         self.context = _context()
+        self.timeout = timeout
         self.function = function
         self.tasks = tasks
         self.on_result = on_result
@@ -191,6 +202,7 @@ class _Dispatcher:
         for worker in list(self.workers):
             if worker.task is None and self.pending:
                 worker.task = self.pending.popleft()
+                worker.started = time.monotonic()
                 try:
                     worker.connection.send((worker.task, self.tasks[worker.task]))
                 except OSError:  # it died while idle: the task was never started
@@ -228,6 +240,30 @@ class _Dispatcher:
             self.on_crash(index, reason)
             self.replace(worker)
 
+    def wait_seconds(self) -> float | None:
+        """How long the dispatcher may wait before the first running task's time is up."""
+        if self.timeout is None or not self.busy():
+            return None
+        first = min(w.started for w in self.busy())
+        return max(0.0, first + self.timeout - time.monotonic())
+
+    def expire(self) -> None:
+        """Kill the workers whose task ran past the time limit; each task is a crash."""
+        if self.timeout is None:
+            return
+        now = time.monotonic()
+        for worker in self.busy():
+            if now - worker.started < self.timeout or worker.connection.poll(0):
+                continue
+            index, worker.task = worker.task, None
+            worker.process.kill()
+            self.finished += 1
+            self.progress.update()
+            reason = timeout_reason(self.timeout)
+            log.warning("task %d: %s", index, reason)
+            self.on_crash(index, reason)
+            self.replace(worker)
+
     def run(self) -> None:
         while (self.pending or self.busy()) and self.stop.signal_name is None:
             self.dispatch()
@@ -237,7 +273,9 @@ class _Dispatcher:
                 *(w.connection for w in busy),
                 *(w.process.sentinel for w in busy),
             ]
-            self.collect(set(multiprocessing.connection.wait(waitables)), waiting=True)
+            ready = multiprocessing.connection.wait(waitables, self.wait_seconds())
+            self.collect(set(ready), waiting=True)
+            self.expire()
         if self.stop.signal_name is not None:
             self.collect(set(), waiting=False)
 
@@ -249,14 +287,16 @@ def run_tasks(
     on_result: Callable[[int, object], None],
     on_crash: Callable[[int, str], None],
     desc: str = "tasks",
+    timeout: float | None = None,
 ) -> None:
-    """Run ``function(task)`` for every task on ``min(jobs, len(tasks))`` workers.
+    """Run ``function(task)`` for every task on ``min(jobs, len(tasks))`` workers, each task
+    killed after ``timeout`` s (None: no limit).
 
     ``on_result(index, result)`` or ``on_crash(index, reason)`` is called in this process, in
     order of completion, once per finished task (``reason``: ``"exception: Type: message"``,
-    ``"worker killed by SIGKILL"``...). Raises :class:`Interrupted` after a first SIGINT or
-    SIGTERM (see the module doc); the callbacks' own exceptions propagate after the workers
-    are stopped.
+    ``"worker killed by SIGKILL"``, ``"timed out after 300 s"``...). Raises
+    :class:`Interrupted` after a first SIGINT or SIGTERM (see the module doc); the callbacks'
+    own exceptions propagate after the workers are stopped.
     """
     if not tasks:
         return
@@ -277,7 +317,7 @@ def run_tasks(
     previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
     dispatcher = None
     try:
-        dispatcher = _Dispatcher(function, tasks, jobs, on_result, on_crash, stop, desc)
+        dispatcher = _Dispatcher(function, tasks, jobs, on_result, on_crash, stop, desc, timeout)
         dispatcher.run()
     finally:
         if dispatcher is not None:
@@ -298,11 +338,12 @@ Executor = Callable[[Callable, Sequence, Callable[[int, object], None],
                      Callable[[int, str], None], str], None]  # fmt: skip
 
 
-def local_executor(jobs: int) -> Executor:
-    """The process pool of this machine with ``jobs`` workers (:func:`run_tasks`)."""
+def local_executor(jobs: int, timeout: float | None = None) -> Executor:
+    """The process pool of this machine with ``jobs`` workers, each task killed after
+    ``timeout`` s (:func:`run_tasks`)."""
 
     def execute(function, tasks, on_result, on_crash, desc) -> None:
-        run_tasks(function, tasks, jobs, on_result, on_crash, desc=desc)
+        run_tasks(function, tasks, jobs, on_result, on_crash, desc=desc, timeout=timeout)
 
     return execute
 

@@ -73,6 +73,8 @@ class RunOptions:
     force: bool = False
     drop_other_versions: bool = False
     argv: tuple[str, ...] = ()
+    fit_timeout: float | None = None
+    episode_timeout: float | None = None
 
 
 class RunInterrupted(Exception):

@@ -1,0 +1,80 @@
+"""Plug-in methods that misbehave, for the jobs' fault tests (``--method
+faulty_methods:RaisesInFit``); this folder is on ``sys.path`` under pytest (subprocesses get it
+through PYTHONPATH)."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+
+class _Line:
+    """The straight path from the first constraint's point to the last's, of ``n_nodes``."""
+
+    def __init__(self, n_nodes: int = 100) -> None:
+        self.n_nodes = n_nodes
+
+    def fit(self, demos):
+        self.dims_ = np.asarray(demos[0]).shape[1]
+        return self
+
+    def reproduce(self, constraints):
+        start, goal = (np.asarray(c.point, dtype=float) for c in (constraints[0], constraints[-1]))
+        return np.linspace(start, goal, self.n_nodes)
+
+
+class RaisesInFit(_Line):
+    def fit(self, demos):
+        raise ValueError("the demonstrations are too short\nsecond line")
+
+
+class RaisesInReproduce(_Line):
+    def reproduce(self, constraints):
+        raise RuntimeError("no path")
+
+
+class ReturnsNone(_Line):
+    def reproduce(self, constraints):
+        return None
+
+
+class NanPath(_Line):
+    def reproduce(self, constraints):
+        path = super().reproduce(constraints)
+        path[3] = np.nan
+        return path
+
+
+class InfPath(_Line):
+    def reproduce(self, constraints):
+        path = super().reproduce(constraints)
+        path[3, 1] = np.inf
+        return path
+
+
+class FlatPath(_Line):
+    """A path of the wrong shape: (M, 2) for a 3-D skill."""
+
+    def reproduce(self, constraints):
+        return super().reproduce(constraints)[:, :2]
+
+
+class ExitsInFit(_Line):
+    """Ends its process in the fit, as a crashing native library would."""
+
+    def fit(self, demos):
+        os._exit(3)
+
+
+class SleepsInFit(_Line):
+    """A fit that hangs for ``seconds``."""
+
+    def __init__(self, n_nodes: int = 100, seconds: float = 3600.0) -> None:
+        super().__init__(n_nodes)
+        self.seconds = seconds
+
+    def fit(self, demos):
+        time.sleep(self.seconds)
+        return super().fit(demos)
