@@ -17,6 +17,7 @@ unknown keys and bad values are one-line errors (:class:`SweepFileError`) naming
     name = "new_users"                             # a run's name: its reports' folder suffix
     out = "runs/sweep/mine"                        # default: runs/sweep/<file name>
     data_dir = "/data/rail"                        # default: $MCELMAP_RAIL_DIR or the download
+    # (a relative out or data_dir is relative to the sweep file's folder)
 
     [grid.cartesian]                 # a parameter grid: one method spec per combination
     stretch_gain = [0.1, 1.0]
@@ -26,11 +27,18 @@ Each run crosses its skills with its seeds: one :class:`experiments.protocols.ra
 per (skill, seed), or one :class:`experiments.protocols.letters.LetterProtocol` per seed for
 a ``letter`` run. The file ``experiments/sweeps/benchmark.toml`` is the full benchmark
 (:mod:`experiments.protocols.benchmark`).
+
+Each distinct experiment runs once: repeated skills, groups, seeds and users count once, and
+so do method specs that build the same method (``stretch_gain=2`` and ``stretch_gain=2.0``;
+the first spelling is kept). A run's grid may give at most :data:`MAX_METHOD_SPECS` method
+specs (the product of its lists' lengths, refused before it is expanded).
 """
 
 from __future__ import annotations
 
 import itertools
+import json
+import math
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,6 +80,10 @@ FILE_KEYS = {
     "run": "a list of runs: [[run]] tables",
 }
 KEYS = {**RUN_KEYS, **FILE_KEYS}
+
+#: The most method specs one run of a sweep file may give (its ``methods`` and ``[grid]``
+#: combinations): each is fitted per training group of every skill and seed.
+MAX_METHOD_SPECS = 10_000
 
 #: The sweep files shipped with the package, by name (``benchmark``).
 SHIPPED = Path(__file__).resolve().parent.parent / "sweeps"
@@ -117,12 +129,13 @@ def sweep_file(text: str) -> Path:
 
 
 def _list_of(value, key: str, kind, check=lambda item: True) -> tuple:
+    """The items of a list key, checked, each once (in order of first mention)."""
     if not isinstance(value, list) or not value:
         raise SweepFileError(f"{key}: expected {KEYS[key]}, got {value!r}")
     for item in value:
         if not isinstance(item, kind) or isinstance(item, bool) and kind is int or not check(item):
             raise SweepFileError(f"{key}: {item!r} is not {KEYS[key].removeprefix('a list of ')}")
-    return tuple(value)
+    return tuple(dict.fromkeys(value))
 
 
 def _grid_specs(grid) -> list[str]:
@@ -138,6 +151,11 @@ def _grid_specs(grid) -> list[str]:
                 raise SweepFileError(f"grid.{method}.{name}: expected a list of values, got "
                                      f"{values!r}")  # fmt: skip
         names = sorted(params)
+        size = math.prod(len(params[n]) for n in names)
+        if len(specs) + size > MAX_METHOD_SPECS:
+            raise SweepFileError(f"grid.{method}: {' x '.join(str(len(params[n])) for n in names)}"
+                                 f" = {size} combinations; a run may give at most "
+                                 f"{MAX_METHOD_SPECS} method specs")  # fmt: skip
         for combination in itertools.product(*(params[n] for n in names)):
             values = zip(names, combination, strict=True)
             cells = ",".join(f"{n}={format_value(v)}" for n, v in values)
@@ -179,11 +197,13 @@ def _parse(path: Path, raw: dict) -> Sweep:
         owners = sorted({i + 1 for i, f in folders if f == folder})
         if len(owners) > 1:
             raise SweepFileError(f"name: runs {owners} both report to {folder}/; give them names")
+    here = path.parent  # relative folders of the file are relative to its folder
+    out = here / Path(raw["out"]).expanduser() if "out" in raw else Path("runs/sweep") / path.stem
     return Sweep(
         path=path,
         runs=runs,
-        out=Path(raw.get("out", Path("runs/sweep") / path.stem)),
-        data_dir=Path(raw["data_dir"]) if "data_dir" in raw else None,
+        out=out,
+        data_dir=here / Path(raw["data_dir"]).expanduser() if "data_dir" in raw else None,
     )
 
 
@@ -240,10 +260,30 @@ def _parse_run(raw: dict, path: Path) -> SweepRun:
     return SweepRun(name, protocols)
 
 
+def _same_method(spec: MethodSpec) -> tuple[str, str]:
+    """What makes two specs the same experiment: the name and the parameters, a whole number
+    the same as its float (``2`` and ``2.0``; the checks allow a float only where the class
+    takes a real number)."""
+
+    def number(value):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(value, tuple | list):
+            return [number(v) for v in value]
+        return value
+
+    params = {key: number(value) for key, value in spec.params}
+    return spec.name, json.dumps(params, sort_keys=True, default=repr)
+
+
 def _methods(texts: list[str], flag: str) -> tuple[MethodSpec, ...]:
-    """The method specs of ``texts``, each once; each checked as ``--method`` checks it."""
-    found: dict[str, MethodSpec] = {}
+    """The method specs of ``texts``, each distinct one once (:func:`_same_method`; the first
+    spelling kept); each checked as ``--method`` checks it."""
+    if len(texts) > MAX_METHOD_SPECS:
+        raise SweepFileError(f"{flag}: {len(texts)} method specs; a run may give at most "
+                             f"{MAX_METHOD_SPECS}")  # fmt: skip
+    found: dict[tuple[str, str], MethodSpec] = {}
     for text in texts:
         for spec in parse_method_specs(text, flag, ALL_METHODS):
-            found.setdefault(spec.spec, spec)
+            found.setdefault(_same_method(spec), spec)
     return tuple(found.values())
