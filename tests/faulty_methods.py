@@ -55,10 +55,10 @@ class InfPath(_Line):
 
 
 class FlatPath(_Line):
-    """A path of the wrong shape: (M, 2) for a 3-D skill."""
+    """A path of the wrong shape: a coordinate short ((M, 2) for a 3-D skill)."""
 
     def reproduce(self, constraints):
-        return super().reproduce(constraints)[:, :2]
+        return super().reproduce(constraints)[:, :-1]
 
 
 class ExitsInFit(_Line):

@@ -24,6 +24,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from experiments.protocols.paths import path_problem
 from experiments.reporting.fit_summary import FIT_COLUMNS, fit_summary
 from mcelmap import Constraint
 from mcelmap.baselines import PathMethod, make_method
@@ -67,6 +68,10 @@ def protocol_cases(
     raise ValueError(f"unknown protocol {protocol!r}; choose from {', '.join(PROTOCOLS)}")
 
 
+class BadPath(ValueError):
+    """A reproduction that is not a path of the shape's points (None, NaN, inf, wrong shape)."""
+
+
 def reproduce_and_score(
     model: PathMethod, demos: Sequence[np.ndarray], protocol: str
 ) -> tuple[dict[str, float], list[np.ndarray], float]:
@@ -79,6 +84,9 @@ def reproduce_and_score(
         start = time.perf_counter()
         path = model.reproduce(constraints)
         seconds += time.perf_counter() - start
+        problem = path_problem(path, np.asarray(demos[0]).shape[1])
+        if problem:
+            raise BadPath(problem)
         values = {
             m: np.mean([fn(path, ref) for ref in references]) for m, fn in PAIR_METRICS.items()
         }
@@ -102,7 +110,7 @@ def run_shape(shape: str, methods: tuple[str, ...], protocol: str = "paper") -> 
             scores, paths, row["reproduce_seconds"] = reproduce_and_score(model, demos, protocol)
         except Exception as exc:  # a failing method is a result of the experiment
             log.warning("%s on %s (%s) failed: %s", name, shape, protocol, exc)
-            row["error"] = f"{type(exc).__name__}: {exc}"
+            row["error"] = str(exc) if isinstance(exc, BadPath) else f"{type(exc).__name__}: {exc}"
             rows.append(row)
             continue
         row.update(scores)

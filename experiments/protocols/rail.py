@@ -44,6 +44,7 @@ from envs.config import MODES
 from experiments.cli import MethodSpec
 from experiments.data.rail import Demonstration
 from experiments.errors import UsageError
+from experiments.protocols.paths import path_problem
 from experiments.running.code_version import code_version
 from experiments.running.episodes import EpisodeSpec
 from experiments.running.executor import Executor, local_executor
@@ -225,26 +226,6 @@ class FitOutcome:
 def _raised(what: str, exc: BaseException) -> str:
     text = str(exc).strip().splitlines()
     return f"{what} raised {type(exc).__name__}" + (f": {text[0][:300]}" if text else "")
-
-
-def path_problem(path: object, dims: int) -> str:
-    """Why ``path`` is not a reproduction of a ``dims``-D skill ("" if it is one: a finite
-    (M, dims) array, M >= 2)."""
-    if path is None:
-        return "reproduce returned None"
-    try:
-        array = np.asarray(path, dtype=float)
-    except (TypeError, ValueError):
-        return f"reproduce returned a {type(path).__name__}, not an array of points"
-    if array.ndim != 2 or array.shape[1] != dims:
-        return f"path has shape {array.shape}, expected (M, {dims})"
-    if len(array) < 2:
-        return f"path has {len(array)} point{'s' * (len(array) != 1)}, expected at least 2"
-    if np.isnan(array).any():
-        return "path has NaN"
-    if not np.isfinite(array).all():
-        return "path has inf"
-    return ""
 
 
 def fit_and_reproduce(task: FitTask) -> FitOutcome:

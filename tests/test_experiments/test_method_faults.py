@@ -21,7 +21,8 @@ from experiments import rail
 from experiments.cli import parse_method_specs
 from experiments.data import rail as rail_data
 from experiments.protocols import rail as protocol_rail
-from experiments.protocols.rail import FitTask, path_problem, run_fits
+from experiments.protocols.paths import path_problem
+from experiments.protocols.rail import FitTask, run_fits
 from experiments.running.executor import local_executor, run_tasks
 from mcelmap import Constraint
 
@@ -164,3 +165,41 @@ def test_a_bad_time_limit_is_a_one_line_error(flag, capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and flag in err
+
+
+def test_a_two_sample_demonstration_is_crash_rows_not_a_traceback(tmp_path, capsys):
+    from test_experiments.test_data_rail import write_rail_file
+
+    def two_samples(processed, raw, variables):
+        for key in ("time", "pos", "vel", "acc"):
+            processed[0][key] = processed[0][key][:2]
+
+    root = tmp_path / "rail"
+    write_rail_file(root / "REACHING" / "1.mat", n_demos=2, seed=1, edit=two_samples)
+    write_rail_file(root / "REACHING" / "2.mat", n_demos=2, seed=2)
+    out = tmp_path / "out"
+    argv = ["--skill", "reach", "--mode", "kinematic", "--method", "mc-elmap,dmp",
+            "--data-dir", str(root), "--out", str(out), "--jobs", "1", "--group", "placement"]
+    assert rail.main(argv) == 0
+    rows = _rows(out / "results.csv")
+    mc = [r for r in rows if r["method"] == "mc-elmap" and r["placement"] == "0"]
+    assert mc and all(r["crashed"] == "True" for r in mc)
+    assert all(r["reason"].startswith("crashed: fit raised DemonstrationError: ") for r in mc)
+    assert "2 samples" in mc[0]["reason"]
+
+
+@pytest.mark.parametrize(
+    ("method", "problem"),
+    [("NanPath", "path has NaN"), ("ReturnsNone", "reproduce returned None"),
+     ("FlatPath", "path has shape (20, 1), expected (M, 2)")],
+)  # fmt: skip
+def test_a_lasa_reproduction_that_is_no_path_is_its_reason(method, problem):
+    import faulty_methods
+
+    from experiments.protocols import lasa as protocol_lasa
+
+    demos = protocol_lasa.load_shape("GShape")
+    model = getattr(faulty_methods, method)(n_nodes=20).fit(demos)
+    with pytest.raises(protocol_lasa.BadPath) as info:
+        protocol_lasa.reproduce_and_score(model, demos, "paper")
+    assert str(info.value) == problem
