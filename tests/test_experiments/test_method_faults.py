@@ -203,3 +203,27 @@ def test_a_lasa_reproduction_that_is_no_path_is_its_reason(method, problem):
     with pytest.raises(protocol_lasa.BadPath) as info:
         protocol_lasa.reproduce_and_score(model, demos, "paper")
     assert str(info.value) == problem
+
+
+def test_a_ray_task_past_its_limit_is_stopped_by_its_alarm():
+    from experiments.running.ray_executor import TaskTimedOut, _one_blas_thread
+
+    started = time.monotonic()
+    with pytest.raises(TaskTimedOut, match="timed out after 0.5 s"):
+        _one_blas_thread(_sleep_task, 3600.0, 0.5)
+    assert time.monotonic() - started < 5
+    assert _one_blas_thread(_sleep_task, 0.1, 5.0) == 0.1  # the alarm is off after a task
+    time.sleep(0.2)
+
+
+@pytest.mark.slow
+def test_a_ray_task_past_its_limit_is_a_timed_out_crash_and_the_rest_run():
+    pytest.importorskip("ray")
+    from experiments.running.ray_executor import run_tasks_on_ray
+
+    results, crashes = {}, {}
+    # time.sleep: a function Ray's workers can import (they do not see the tests' folder)
+    run_tasks_on_ray(time.sleep, [0.0, 3600.0, 0.1], "local", results.__setitem__,
+                     crashes.__setitem__, num_cpus=2, timeout=3)  # fmt: skip
+    assert crashes == {1: "timed out after 3 s"}
+    assert results == {0: None, 2: None}

@@ -121,3 +121,17 @@ def test_an_address_that_is_not_ray_is_given_up_on_within_connect_timeout(tmp_pa
                                        f"127.0.0.1:{port}", "--connect-timeout", "5"])  # fmt: skip
         assert time.perf_counter() - started < 30
     assert f"127.0.0.1:{port}" in err and "within 5 s" in err
+
+
+@needs_data
+def test_an_episode_two_runs_share_runs_once(tmp_path, capsys):
+    path = tmp_path / "twice.toml"
+    run = "skills = ['reach']\nsmoke = true\nmode = 'kinematic'\nmethods = ['cartesian']\n"
+    path.write_text(f"out = 'out'\ndata_dir = '{DATA}'\n[[run]]\n{run}[[run]]\nname = 'again'\n"
+                    f"{run}")  # fmt: skip
+    assert sweep.main([str(path), "--jobs", "1"]) == 0
+    captured = capsys.readouterr()
+    assert "2 episodes planned" in captured.err and "2 episodes run" in captured.out
+    with open(tmp_path / "out" / "results.csv", newline="") as handle:
+        assert len(list(csv.DictReader(handle))) == 2
+    assert (tmp_path / "out" / "reach_again" / "README.md").is_file()
