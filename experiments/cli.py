@@ -290,8 +290,7 @@ def add_timeout_arguments(parser: argparse.ArgumentParser) -> None:
     """``--fit-timeout SECONDS`` and ``--episode-timeout SECONDS``: the time limits after
     which a fit (a group's fit and its reproductions) or an episode is killed and its rows are
     crash rows ``crashed: ... timed out after N s``, rerun on resume (0: no limit)."""
-    from experiments.protocols.rail import FIT_TIMEOUT
-    from experiments.running.episodes import EPISODE_TIMEOUT
+    from experiments.running.executor import EPISODE_TIMEOUT, FIT_TIMEOUT
 
     parser.add_argument("--fit-timeout", type=float, default=FIT_TIMEOUT, metavar="SECONDS",
                         help="kill a fit (a training group's fit and reproductions) after this "

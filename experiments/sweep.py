@@ -44,16 +44,17 @@ from experiments.data import rail as rail_data
 from experiments.data.rail import RailDataError
 from experiments.protocols import rail as protocol_rail
 from experiments.protocols.letters import LetterProtocol, run_letter
-from experiments.protocols.rail import FIT_TIMEOUT, ProtocolError, RailProtocol
+from experiments.protocols.rail import ProtocolError, RailProtocol
 from experiments.protocols.sweep import SHIPPED, Sweep, SweepFileError, load_sweep, sweep_file
 from experiments.running.episode_row import BASE_COLUMNS, KEY_COLUMNS
-from experiments.running.episodes import (
+from experiments.running.episodes import load_outcome, plot_data_path, run_episodes
+from experiments.running.executor import (
     EPISODE_TIMEOUT,
-    load_outcome,
-    plot_data_path,
-    run_episodes,
+    FIT_TIMEOUT,
+    Executor,
+    local_executor,
+    run_tasks,
 )
-from experiments.running.executor import Executor, local_executor, run_tasks
 from experiments.running.files import write_text_atomically
 from experiments.running.outputs import check_output_dir
 from experiments.running.provenance import command_line

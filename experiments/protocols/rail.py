@@ -47,7 +47,7 @@ from experiments.errors import UsageError
 from experiments.protocols.paths import path_problem
 from experiments.running.code_version import code_version
 from experiments.running.episodes import EpisodeSpec
-from experiments.running.executor import Executor, local_executor
+from experiments.running.executor import FIT_TIMEOUT, Executor, local_executor
 from mcelmap import Constraint
 from mcelmap.baselines import PathMethod, make_method
 
@@ -61,10 +61,6 @@ GROUPINGS = ("start", "placement")
 ORIENTATIONS = ("down", "demo")
 #: The ``start_group`` of a model fitted over every start pose.
 ALL_STARTS = "all"
-#: The default time limit of one fit (a group's fit and its reproductions), s: the longest
-#: fit of the full benchmark took 1.2 s on a 2-core machine (MCCB, push), so a limit 500
-#: times that only stops a method that hangs.
-FIT_TIMEOUT = 600.0
 
 
 class ProtocolError(UsageError, ValueError):

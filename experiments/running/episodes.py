@@ -40,10 +40,6 @@ REPORT_RATE_HZ = 50.0
 #: Rate of the recorded steps of a Rerun recording (frame k: the first control step at or
 #: after k / RECORD_RATE_HZ s; the last step is recorded too).
 RECORD_RATE_HZ = 30.0
-#: The default time limit of one episode, s: the longest episode of the full benchmark took
-#: 0.53 s of wall time on a 2-core machine (WRITING, 15 s simulated), so a limit over 500
-#: times that only stops an episode that hangs.
-EPISODE_TIMEOUT = 300.0
 _ENTITY_UNSAFE = re.compile(r"[^A-Za-z0-9_\-./]")
 
 

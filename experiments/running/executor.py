@@ -46,6 +46,15 @@ log = logging.getLogger(__name__)
 
 #: The longest a first Ctrl-C or SIGTERM waits for the running tasks' workers to exit, s.
 STOP_SECONDS = 2.0
+#: The jobs' default time limit of one fit (a training group's fit and its reproductions), s:
+#: the longest fit of the full benchmark took 1.2 s on a 2-core machine (MCCB, push;
+#: reports/rail/*/results.csv, fit_seconds), so a limit 500 times that stops only a method
+#: that hangs (``--fit-timeout``).
+FIT_TIMEOUT = 600.0
+#: The jobs' default time limit of one episode, s: the longest episode of the full benchmark
+#: took 0.53 s of wall time (WRITING, 15 s simulated; episode_seconds), so a limit over 500
+#: times that stops only an episode that hangs (``--episode-timeout``).
+EPISODE_TIMEOUT = 300.0
 #: Exit status after an interrupt (128 + SIGINT, as shells report Ctrl-C).
 INTERRUPT_EXIT_STATUS = 130
 _PR_SET_PDEATHSIG = 1
