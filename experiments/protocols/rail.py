@@ -47,7 +47,7 @@ from experiments.errors import UsageError
 from experiments.protocols.paths import path_problem
 from experiments.running.code_version import code_version
 from experiments.running.episodes import EpisodeSpec
-from experiments.running.executor import FIT_TIMEOUT, Executor, local_executor
+from experiments.running.executor import FIT_TIMEOUT, Executor, Interrupted, local_executor
 from mcelmap import Constraint
 from mcelmap.baselines import PathMethod, make_method
 
@@ -251,7 +251,8 @@ def fit_and_reproduce(task: FitTask) -> FitOutcome:
 def run_fits(tasks: Sequence[FitTask], executor: Executor | None = None) -> list[FitOutcome]:
     """Each task's :class:`FitOutcome`, fitted on ``executor`` (default: one local worker
     process with the limit :data:`FIT_TIMEOUT`); a worker that died or ran out of time is a
-    fault of its fit (``fit: worker exited with status 3``, ``fit timed out after 600 s``)."""
+    fault of its fit (``fit: worker exited with status 3``, ``fit timed out after 600 s``).
+    Ctrl-C or SIGTERM stops the fits and raises KeyboardInterrupt."""
     outcomes: dict[int, FitOutcome] = {}
 
     def crashed(index: int, reason: str) -> None:
@@ -259,7 +260,10 @@ def run_fits(tasks: Sequence[FitTask], executor: Executor | None = None) -> list
         outcomes[index] = FitOutcome(None, math.nan, fault=fault)
 
     executor = executor or local_executor(1, FIT_TIMEOUT)
-    executor(fit_and_reproduce, list(tasks), outcomes.__setitem__, crashed, "fits")
+    try:
+        executor(fit_and_reproduce, list(tasks), outcomes.__setitem__, crashed, "fits")
+    except Interrupted:  # before any row: the job says it was interrupted (status 130)
+        raise KeyboardInterrupt from None
     return [outcomes[i] for i in range(len(tasks))]
 
 

@@ -227,3 +227,28 @@ def test_a_ray_task_past_its_limit_is_a_timed_out_crash_and_the_rest_run():
                      crashes.__setitem__, num_cpus=2, timeout=3)  # fmt: skip
     assert crashes == {1: "timed out after 3 s"}
     assert results == {0: None, 2: None}
+
+
+@needs_data
+def test_a_signal_during_the_fits_is_one_line_and_status_130(tmp_path):
+    import signal
+
+    out = tmp_path / "reach"
+    argv = [sys.executable, "-m", "experiments.rail", "--skill", "reach", "--smoke", "--mode",
+            "kinematic", "--method", "faulty_methods:SleepsInFit", "--data-dir", str(DATA),
+            "--out", str(out), "--jobs", "1"]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(TESTS), *filter(None, [os.environ.get("PYTHONPATH")])])}  # fmt: skip
+    job = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)  # fmt: skip
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # until the fit's worker runs
+        children = subprocess.run(["pgrep", "-P", str(job.pid)], capture_output=True, text=True)
+        if children.stdout.strip():
+            break
+        time.sleep(0.2)
+    time.sleep(1.0)
+    job.send_signal(signal.SIGINT)
+    _, err = job.communicate(timeout=30)
+    assert job.returncode == 130
+    assert "Traceback" not in err and "interrupted" in err.splitlines()[-1]
