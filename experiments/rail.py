@@ -31,6 +31,12 @@ the folder; ``--record PATH.rrd`` writes a Rerun recording of the episodes run (
 ``PATH-2.rrd``... if ``PATH`` exists); ``--video DIR`` renders them to MP4s
 (:mod:`experiments.recording.video`); ``--record-episodes`` chooses which
 (:mod:`experiments.recording.selection`).
+
+A method that fails (its fit or reproduce raises, returns None or a path that is not finite
+(M, 3), kills its process, or runs past ``--fit-timeout``, default 600 s) gives its training
+group's episodes crash rows with the reason, and the job goes on; an episode past
+``--episode-timeout`` (default 300 s) is a crash row ``crashed: timed out after 300 s``. Crash
+rows are rerun on resume. (:mod:`experiments.protocols.rail` fits in worker processes.)
 """
 
 from __future__ import annotations
