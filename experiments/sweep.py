@@ -42,6 +42,7 @@ from experiments.cli import (
 )
 from experiments.data import rail as rail_data
 from experiments.data.rail import RailDataError
+from experiments.errors import DataError
 from experiments.protocols import rail as protocol_rail
 from experiments.protocols.letters import LetterProtocol, run_letter
 from experiments.protocols.rail import ProtocolError, RailProtocol
@@ -116,7 +117,13 @@ def run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool,
     if sweep.data_dir is not None and not sweep.data_dir.is_dir():
         raise SweepFileError(f"{sweep.path}: data_dir {sweep.data_dir}: no such directory "
                              "(a relative data_dir is relative to the file's folder)")  # fmt: skip
-    data_dir = rail_data.find_or_download(sweep.data_dir)
+    try:
+        data_dir = rail_data.find_or_download(sweep.data_dir)
+    except RailDataError as exc:
+        if sweep.data_dir is None:
+            raise
+        text = str(exc).replace(" (from --data-dir)", "")
+        raise DataError(f"{sweep.path}: data_dir: {text}") from None
     rail_protocols = list(dict.fromkeys(p for p in sweep.protocols if isinstance(p, RailProtocol)))
     print(f"planning {len(rail_protocols)} RAIL protocols: fitting each method per training "
           f"group on {jobs} local processes", file=sys.stderr)  # fmt: skip

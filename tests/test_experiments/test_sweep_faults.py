@@ -135,3 +135,12 @@ def test_an_episode_two_runs_share_runs_once(tmp_path, capsys):
     with open(tmp_path / "out" / "results.csv", newline="") as handle:
         assert len(list(csv.DictReader(handle))) == 2
     assert (tmp_path / "out" / "reach_again" / "README.md").is_file()
+
+
+def test_a_data_dir_without_the_data_is_one_line_naming_the_file(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    path = tmp_path / "s.toml"
+    path.write_text("skills = ['reach']\ndata_dir = 'empty'\n")
+    err = _one_line_error(capsys, [str(path), "--out", str(tmp_path / "out")], code=1)
+    assert err.startswith(f"error: {path}: data_dir: {tmp_path / 'empty'} holds none of")
+    assert "(from --data-dir)" not in err
