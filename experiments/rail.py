@@ -31,6 +31,12 @@ the folder; ``--record PATH.rrd`` writes a Rerun recording of the episodes run (
 ``PATH-2.rrd``... if ``PATH`` exists); ``--video DIR`` renders them to MP4s
 (:mod:`experiments.recording.video`); ``--record-episodes`` chooses which
 (:mod:`experiments.recording.selection`).
+
+A method that fails (its fit or reproduce raises, returns None or a path that is not finite
+(M, 3), kills its process, or runs past ``--fit-timeout``, default 600 s) gives its training
+group's episodes crash rows with the reason, and the job goes on; an episode past
+``--episode-timeout`` (default 300 s) is a crash row ``crashed: timed out after 300 s``. Crash
+rows are rerun on resume. (:mod:`experiments.protocols.rail` fits in worker processes.)
 """
 
 from __future__ import annotations
@@ -41,7 +47,15 @@ import os
 from pathlib import Path
 
 from envs import UnknownSkillError, get_skill, skill_names
-from experiments.cli import HelpFormatter, UsageError, job_main, parse_ids, parse_method_specs
+from experiments.cli import (
+    HelpFormatter,
+    UsageError,
+    add_timeout_arguments,
+    job_main,
+    parse_ids,
+    parse_method_specs,
+    timeouts_from_args,
+)
 from experiments.data import rail as rail_data
 from experiments.protocols import benchmark
 from experiments.protocols import rail as protocol_rail
@@ -99,7 +113,8 @@ def _run_job(protocol: RailProtocol, options: RunOptions, run: Run) -> int:
     data_dir = rail_data.find_or_download(options.data_dir)
     demos = rail_data.load_skill(data_dir, get_skill(protocol.skill).data,
                                  users=protocol.loaded_users)  # fmt: skip
-    specs, fits = protocol_rail.plan(protocol, demos)
+    specs, fits = protocol_rail.plan(protocol, demos,
+                                     local_executor(options.jobs, options.fit_timeout))
     specs = selection.select(options, specs)
     keys = [table.key(spec.identity()) for spec in specs]
     todo = pending_episodes(run, keys, options.out)
@@ -107,7 +122,8 @@ def _run_job(protocol: RailProtocol, options: RunOptions, run: Run) -> int:
     with RunCapture(options, f"mcelmap-rail-{protocol.skill}",
                             any(specs[i].record for i in todo)) as capture:  # fmt: skip
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
-                     local_executor(options.jobs), f"{protocol.skill} episodes",
+                     local_executor(options.jobs, options.episode_timeout),
+                     f"{protocol.skill} episodes",
                      on_outcome=tag_path(capture.log, capture.path))  # fmt: skip
     current = run.finish()
     # The report is of every row the current code made here, this run's and earlier ones'.
@@ -254,6 +270,7 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--orientation", default=DEFAULTS["orientation"], choices=ORIENTATIONS,
                         help="tool orientation: straight down, or the demonstration's "
                         "(slerp of its raw end-effector quaternions)")  # fmt: skip
+    add_timeout_arguments(parser)
     parser.add_argument("--letter", help="with --skill write: a LASA shape drawn on the board")
     parser.add_argument(
         "--force", action="store_true", help="rerun episodes already in results.csv (default: skip)"
@@ -325,6 +342,7 @@ def parse_options(argv: list[str]) -> tuple[RailProtocol | LetterProtocol, RunOp
     args = parser.parse_args(argv)
     _check(args)
     protocol = parse_protocol(args)
+    fit_timeout, episode_timeout = timeouts_from_args(args)
     options = RunOptions(
         out=args.out or default_out(protocol),
         data_dir=args.data_dir,
@@ -336,6 +354,8 @@ def parse_options(argv: list[str]) -> tuple[RailProtocol | LetterProtocol, RunOp
         drop_other_versions=args.drop_other_versions,
         argv=tuple(argv),
         wait=args.wait,
+        fit_timeout=fit_timeout,
+        episode_timeout=episode_timeout,
     )
     check_output_dir(options.out, "--out")
     if options.record is not None:

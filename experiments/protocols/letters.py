@@ -25,7 +25,6 @@ duration of 1 (the LASA experiment's convention); plus the pen-on-board fraction
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +32,7 @@ import numpy as np
 from envs import get_skill
 from experiments.cli import MethodSpec
 from experiments.errors import UsageError
-from experiments.protocols.rail import DEFAULTS, MODES, N_NODES
+from experiments.protocols.rail import DEFAULTS, MODES, FitTask, run_fits
 from experiments.recording import selection
 from experiments.recording.capture import RunCapture
 from experiments.reporting.letters import number, write_letter_report
@@ -52,7 +51,6 @@ from experiments.running.executor import Executor, local_executor
 from experiments.running.provenance import command_line
 from experiments.running.results import ResultsTable
 from experiments.running.run import Run, RunOptions, capture_note, is_crash, tag_path
-from mcelmap.baselines import make_method
 from mcelmap.lasa import UnknownShapeError, load_shape, paper_constraints
 from mcelmap.metrics import angular_similarity, frechet, jerk, resample
 
@@ -143,27 +141,31 @@ class LetterProtocol:
         return " ".join(parts + ["smoke"] * self.smoke)
 
 
-def plan(protocol: LetterProtocol) -> tuple[list[EpisodeSpec], list[np.ndarray]]:
+def plan(
+    protocol: LetterProtocol, executor: Executor | None = None
+) -> tuple[list[EpisodeSpec], list[np.ndarray]]:
     """One episode per method: fitted to the letter's demonstrations on the board, reproduced
-    with the paper's constraints; and the demonstrations (the scores' references)."""
+    with the paper's constraints (each in a worker process on ``executor``:
+    :func:`experiments.protocols.rail.run_fits`; a method that fails gives an episode with the
+    reason, :attr:`EpisodeSpec.fault`); and the demonstrations (the scores' references)."""
     demos = place_on_board(load_shape(protocol.letter))
     times = np.linspace(0.0, LETTER_DURATION, len(demos[0]))
-    constraints = paper_constraints(demos)
+    constraints = tuple(paper_constraints(demos))
+    tasks = [FitTask(method, tuple(demos), protocol.seed, (constraints,))
+             for method in protocol.methods]  # fmt: skip
     specs = []
-    for method in protocol.methods:
-        started = time.perf_counter()
-        model = make_method(method.name, n_nodes=N_NODES, seed=protocol.seed,
-                            params=method.kwargs)  # fmt: skip
-        model.fit(demos)
-        path = model.reproduce(constraints)
+    for method, outcome in zip(protocol.methods, run_fits(tasks, executor), strict=True):
+        path = outcome.path(0)
+        fault = path if isinstance(path, str) else ""
         specs.append(
             EpisodeSpec(
                 skill="write", placement=0, method=method.spec, params=method.params_json,
                 train_users=(), test_user=0, demo=0,
-                start_pose=0, path=path, obj=BOARD_POSE, demo_times=(times,), quats=None,
+                start_pose=0, path=np.zeros((0, 3)) if fault else path, obj=BOARD_POSE,
+                demo_times=(times,), quats=None,
                 demonstration=demos[0], mode=protocol.mode, smoke=protocol.smoke,
-                record=False, fit_seconds=time.perf_counter() - started, seed=protocol.seed,
-                code_version=protocol.code_version,
+                record=False, fit_seconds=outcome.seconds, seed=protocol.seed,
+                code_version=protocol.code_version, fault=fault,
             )
         )  # fmt: skip
     return specs, demos
@@ -205,7 +207,8 @@ def _run_letter(protocol: LetterProtocol, options: RunOptions, executor: Executo
 
     with RunCapture(options, "mcelmap-letters", any(specs[i].record for i in todo)) as capture:
         run_episodes(run, [specs[i] for i in todo], [keys[i] for i in todo], options.out,
-                     executor or local_executor(options.jobs), f"{protocol.letter} on the board",
+                     executor or local_executor(options.jobs, options.episode_timeout),
+                     f"{protocol.letter} on the board",
                      on_outcome=tag_path(capture.log, capture.path), row_of=scored,
                      crash_of=lambda spec, reason: {**crash_row(spec, reason),
                                                     "letter": protocol.letter})  # fmt: skip

@@ -82,6 +82,10 @@ class EpisodeSpec:
     code_version: str = ""
     #: Folder to render the episode's MP4 into ("": no video); :mod:`experiments.recording.video`.
     video: str = ""
+    #: Why the method gave no path to run ("": it did, ``path``): ``fit raised ValueError: ...``,
+    #: ``reproduce returned None``, ``path has NaN``, ``fit timed out after 600 s``...; the
+    #: episode is not run, its row is a crash row with this reason.
+    fault: str = ""
 
     def identity(self) -> dict:
         """The row's identity fields (those of :class:`experiments.running.episode_row.EpisodeRow`
@@ -178,8 +182,15 @@ def _episode_config(spec: EpisodeSpec) -> envs.EpisodeConfig:
     return config
 
 
+class MethodFault(Exception):
+    """An episode whose method gave no path (:attr:`EpisodeSpec.fault`): its crash row."""
+
+
 def run_spec(spec: EpisodeSpec) -> EpisodeOutcome:
-    """Run one episode (in a worker process); never raises for a failed episode."""
+    """Run one episode (in a worker process); never raises for a failed episode (but raises
+    :class:`MethodFault` for one whose method gave no path)."""
+    if spec.fault:
+        raise MethodFault(spec.fault)
     orientations = None
     if spec.quats is not None:
         orientations = resample_quaternions(spec.quats, len(spec.path))
@@ -283,6 +294,7 @@ def run_episodes(
         on_outcome(outcome)
 
     def crashed(index: int, reason: str) -> None:
+        reason = specs[index].fault or reason  # a method's fault, not the episode's
         log.warning("%s: %s", specs[index].entity_path, reason)
         run.table.add(crash_of(specs[index], reason))
 

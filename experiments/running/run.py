@@ -91,6 +91,8 @@ class RunOptions:
     drop_other_versions: bool = False
     argv: tuple[str, ...] = ()
     wait: bool = False
+    fit_timeout: float | None = None
+    episode_timeout: float | None = None
 
 
 class RunInterrupted(Exception):
