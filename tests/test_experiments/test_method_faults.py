@@ -251,4 +251,6 @@ def test_a_signal_during_the_fits_is_one_line_and_status_130(tmp_path):
     job.send_signal(signal.SIGINT)
     _, err = job.communicate(timeout=30)
     assert job.returncode == 130
-    assert "Traceback" not in err and "interrupted" in err.splitlines()[-1]
+    lines = [line for line in err.splitlines() if not line.startswith("fits:")]
+    assert "Traceback" not in err and lines[-2].startswith("interrupted (SIGINT) while planning")
+    assert lines[-1].strip().startswith("python -m experiments.rail")  # the command to start again
