@@ -30,10 +30,10 @@ def _find() -> tuple[Path | None, str]:
         return SHARED_COPY, ""
     try:
         return rail_data.download(), ""
-    except rail_data.RailDataError as exc:
-        first = str(exc).splitlines()[0]
-        return None, (f"no RAIL data ({first}): set {rail_data.ENV_VAR}=DIR to a copy, or run "
-                      "`mcelmap rail download` once with a network")  # fmt: skip
+    except rail_data.RailDataError:
+        return None, (f"no RAIL data, and the download failed (offline?): set "
+                      f"{rail_data.ENV_VAR}=DIR to a copy, or run `mcelmap rail download` with a "
+                      "network")  # fmt: skip
 
 
 RAIL_DIR, WHY_NO_DATA = _find()
