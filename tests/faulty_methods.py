@@ -8,21 +8,10 @@ import os
 import time
 
 import numpy as np
+from plugin_methods import StraightLine
 
-
-class _Line:
-    """The straight path from the first constraint's point to the last's, of ``n_nodes``."""
-
-    def __init__(self, n_nodes: int = 100) -> None:
-        self.n_nodes = n_nodes
-
-    def fit(self, demos):
-        self.dims_ = np.asarray(demos[0]).shape[1]
-        return self
-
-    def reproduce(self, constraints):
-        start, goal = (np.asarray(c.point, dtype=float) for c in (constraints[0], constraints[-1]))
-        return np.linspace(start, goal, self.n_nodes)
+# Each misbehaves on top of the well-behaved straight line of the plug-in tests.
+_Line = StraightLine
 
 
 class RaisesInFit(_Line):
