@@ -148,7 +148,9 @@ def test_a_fit_past_fit_timeout_gives_timed_out_rows(tmp_path):
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(TESTS), *filter(None, [os.environ.get("PYTHONPATH")])])}  # fmt: skip
     started = time.monotonic()
-    done = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    # cwd: outside the checkout, so the job imports the installed package, as a user's does
+    done = subprocess.run(argv, cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=300)  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert time.monotonic() - started < 200
     rows = _rows(out / "results.csv")
@@ -239,10 +241,10 @@ def test_a_signal_during_the_fits_is_one_line_and_status_130(tmp_path):
             "--out", str(out), "--jobs", "1"]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(TESTS), *filter(None, [os.environ.get("PYTHONPATH")])])}  # fmt: skip
-    job = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                           text=True)  # fmt: skip
+    job = subprocess.Popen(argv, cwd=tmp_path, env=env, stdout=subprocess.PIPE,
+                           stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # until the fit's worker runs
+    while time.monotonic() < deadline and job.poll() is None:  # until the fit's worker runs
         children = subprocess.run(["pgrep", "-P", str(job.pid)], capture_output=True, text=True)
         if children.stdout.strip():
             break
@@ -250,7 +252,7 @@ def test_a_signal_during_the_fits_is_one_line_and_status_130(tmp_path):
     time.sleep(1.0)
     job.send_signal(signal.SIGINT)
     _, err = job.communicate(timeout=30)
-    assert job.returncode == 130
+    assert job.returncode == 130, err
     lines = [line for line in err.splitlines() if not line.startswith("fits:")]
     assert "Traceback" not in err and lines[-2].startswith("interrupted (SIGINT) while planning")
     assert lines[-1].strip().startswith("python -m experiments.rail")  # the command to start again
