@@ -122,6 +122,7 @@ from envs.episode import (  # noqa: E402
     TimeSeries,
     run_episode,
     run_task,
+    start_problem,
 )
 from envs.events import Event, EventKind  # noqa: E402
 from envs.geometry import GEOM_KINDS, GeomDescription, scene_geometry  # noqa: E402
@@ -180,6 +181,7 @@ __all__ = [
     "run_episode",
     "run_task",
     "scene_geometry",
+    "start_problem",
     "skill_names",
     "time_parametrize",
 ]

@@ -51,7 +51,7 @@ import numpy as np
 from envs.config import MODES, EpisodeConfig
 from envs.events import Event
 from envs.geometry import XYZW, GeomDescription, scene_geometry
-from envs.props import check_pose
+from envs.props import TABLE_TOP_Z, check_pose
 from envs.skills import canonical_skill, make_task
 from envs.task import RailTask
 from envs.tracker import StartResult
@@ -337,6 +337,34 @@ def _scene(skill: str, obj_pose: np.ndarray, config: EpisodeConfig) -> RailTask:
     while len(_SCENES) > SCENE_CACHE_SIZE:
         _SCENES.popitem(last=False)
     return task
+
+
+#: How far above the table top a start must be (m): a tip below it is inside the table.
+START_CLEARANCE = 0.01
+
+
+def start_problem(
+    skill: str,
+    obj_pose: np.ndarray,
+    position: np.ndarray,
+    quat_xyzw: np.ndarray = TOOL_DOWN_XYZW,
+    config: EpisodeConfig | None = None,
+) -> str:
+    """Why an episode of ``skill`` could not start with the tool tip at ``position`` (3,) m and
+    orientation ``quat_xyzw`` (4,) in the scene of ``obj_pose`` (7,): "" if it can, else the
+    reason (the tip is in the table, or the start IK of :meth:`PathFollower.start` does not
+    converge, with its reason). For samplers of start poses: an unreachable start measures the
+    sampler, not the method."""
+    position = np.asarray(position, dtype=float)
+    if position.shape != (3,) or not np.all(np.isfinite(position)):
+        raise ValueError(f"position must be a finite (3,) array, got {position!r}")
+    if position[2] < TABLE_TOP_Z + START_CLEARANCE:
+        return (f"the tip at z = {position[2]:.3f} m is less than {START_CLEARANCE} m above the "
+                f"table top (z = {TABLE_TOP_Z} m)")  # fmt: skip
+    task = _scene(canonical_skill(skill), check_pose(obj_pose, name="obj_pose"),
+                  config or EpisodeConfig())  # fmt: skip
+    start = task.controller.solve_start(position, np.asarray(quat_xyzw, dtype=float))
+    return "" if start.converged else start.reason
 
 
 def run_task(

@@ -17,6 +17,8 @@ COMMANDS = {
     "rail": ("experiments.rail", "the RAIL benchmark on the simulated UR5e (run, download, "
              "summary)"),
     "lasa": ("experiments.lasa", "the paper's LASA experiment, the MCCB check, the report"),
+    "generalise": ("experiments.generalise", "each method's success as the start, the object or "
+                   "the demonstrations move: curves with intervals (run, summary)"),
     "bench": ("experiments.bench.__main__", "speed benchmarks (fit, sim)"),
     "sweep": ("experiments.sweep", "a grid of RAIL runs from a TOML file, locally or on Ray"),
     "rebuild": ("experiments.rebuild", "rerun every full run into reports/"),

@@ -1,7 +1,7 @@
 """Rebuild everything under ``reports/``: every full run, in order.
 
 ``python -m experiments.rebuild [--data-dir DIR] [--mccb-dir DIR] [--jobs N]
-[--only rail,lasa,bench,quickstart] [--force]``
+[--only rail,generalise,lasa,bench,quickstart] [--force]``
 
 The data every step needs are found first, as absolute paths, and given to each step: the
 RAIL demonstrations (``--data-dir``, else ``$MCELMAP_RAIL_DIR``, else the download cache,
@@ -58,7 +58,11 @@ def plan(args: argparse.Namespace) -> list[tuple[str, list[str]]]:
     steps = [
         ("rail", [*python, "experiments.rail", *a]) for a in rail_steps([*jobs, *data, *force])
     ]
+    steps += [("generalise", [*python, "experiments.generalise", "--skill", protocol.skill,
+                              *jobs, *data, *force, "--out", str(folder)])
+              for protocol, folder in benchmark.generalise_runs()]  # fmt: skip
     steps += [
+        ("generalise", [*python, "experiments.generalise", "summary"]),
         ("lasa", [*python, "experiments.lasa", *jobs, *force]),
         ("lasa", [*python, "experiments.lasa", "--protocol", "per-demo", *jobs, *force]),
         ("lasa", [*python, "experiments.lasa", "mccb-check", *mccb]),
@@ -74,7 +78,7 @@ def find_data(args: argparse.Namespace) -> None:
     (each step gets them, whatever folder it runs in): the RAIL demonstrations (the RAIL jobs
     and the simulator benchmark; fetched if none is given or cached) and MCCB's published
     results (the MCCB check). Raises the data's own one-line errors."""
-    if {"rail", "bench"} & set(args.only):
+    if {"rail", "generalise", "bench"} & set(args.only):
         args.data_dir = rail_data.find_or_download(args.data_dir).resolve()
     if "lasa" in args.only:
         args.mccb_dir = mccb_reference.resolve_reference_dir(args.mccb_dir).resolve()
@@ -95,7 +99,7 @@ def run_step(command: list[str]) -> int:
         signal.signal(signal.SIGTERM, previous)
 
 
-PARTS = ("rail", "lasa", "bench", "quickstart")
+PARTS = ("rail", "generalise", "lasa", "bench", "quickstart")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,7 +15,9 @@ default) or the Ray cluster at ``--address`` (``--executor ray``;
 resumable as the RAIL job's, a rerun runs only what is missing or crashed, ``--force`` reruns
 all, Ctrl-C keeps every finished row. Each run's report per skill is rebuilt in
 ``<out>/<skill>[_<run name>]/`` (:func:`experiments.reporting.rail.write_report`), a letter
-run in ``<out>/write_<letter>/`` (its own table, as the RAIL job writes it), and
+run in ``<out>/write_<letter>/`` (its own table, as the RAIL job writes it), the file's
+generalisation suites (its ``generalise`` skills) in ``<out>/generalise/<skill>/`` (as
+:mod:`experiments.generalise` writes them, their episodes on the same executor), and
 ``<out>/README.md`` gives the success of every method on every skill and grouping, and the
 sweep's wall time.
 """
@@ -31,6 +33,7 @@ from collections import defaultdict
 from pathlib import Path
 
 from envs import get_skill
+from experiments import generalise
 from experiments.cli import (
     HelpFormatter,
     UsageError,
@@ -43,6 +46,7 @@ from experiments.cli import (
 from experiments.data import rail as rail_data
 from experiments.data.rail import RailDataError
 from experiments.errors import DataError
+from experiments.protocols import benchmark
 from experiments.protocols import rail as protocol_rail
 from experiments.protocols.letters import LetterProtocol, run_letter
 from experiments.protocols.rail import ProtocolError, RailProtocol
@@ -167,6 +171,13 @@ def _run_sweep(sweep: Sweep, executor: Executor, executor_name: str, force: bool
         run_letter(protocol, RunOptions(out=folder, jobs=jobs, force=force, argv=tuple(argv),
                                         fit_timeout=fit_timeout, episode_timeout=episode_timeout),
                    executor)  # fmt: skip
+    for skill in sweep.generalise:  # the file's generalisation suites, each in its own folder
+        suite = benchmark.default_suite(skill)
+        options = RunOptions(out=sweep.out / "generalise" / skill, data_dir=data_dir, jobs=jobs,
+                             force=force, argv=("--skill", skill, "--jobs", str(jobs)),
+                             fit_timeout=fit_timeout, episode_timeout=episode_timeout)  # fmt: skip
+        generalise.run_job(suite, options, local_executor(jobs, fit_timeout), executor,
+                           executor_name)  # fmt: skip
     times = {"planning and fits": planned, "episodes": run.seconds}
     total = write_reports(sweep, run, current, plans, started, times, executor_name, argv, jobs)
     print(f"{run.ran} episodes run; the whole sweep took {total:.1f} s wall time (planning and "

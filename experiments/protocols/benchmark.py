@@ -13,6 +13,8 @@ from __future__ import annotations
 import functools
 from pathlib import Path
 
+from experiments.cli import parse_method_specs
+from experiments.protocols.generalise import DEFAULT_METHODS, GeneraliseProtocol
 from experiments.protocols.letters import LetterProtocol
 from experiments.protocols.rail import GROUPINGS, RailProtocol
 from experiments.protocols.sweep import SHIPPED, Sweep, load_sweep
@@ -21,6 +23,8 @@ from mcelmap.baselines import ALL_METHODS
 #: The benchmark's file and the folder its reports live in.
 BENCHMARK_FILE = SHIPPED / "benchmark.toml"
 REPORTS = Path("reports/rail")
+#: The folder of the generalisation suites' reports (one folder per skill).
+GENERALISE_REPORTS = Path("reports/generalise")
 
 
 @functools.cache
@@ -38,6 +42,23 @@ def full_runs() -> list[tuple[RailProtocol | LetterProtocol, Path]]:
 def report_folder(protocol: RailProtocol | LetterProtocol) -> Path | None:
     """The report folder of ``protocol`` if it is a run of the full benchmark, else None."""
     return next((folder for full, folder in full_runs() if full == protocol), None)
+
+
+def default_suite(skill: str) -> GeneraliseProtocol:
+    """The default generalisation suite of ``skill``: every axis at its default levels, the
+    default methods and episodes."""
+    return GeneraliseProtocol(skill, parse_method_specs(DEFAULT_METHODS, "--method", ALL_METHODS))
+
+
+def generalise_runs() -> list[tuple[GeneraliseProtocol, Path]]:
+    """The generalisation suites of the full benchmark (its file's ``generalise`` skills)
+    with their report folders."""
+    return [(default_suite(s), GENERALISE_REPORTS / s) for s in benchmark().generalise]
+
+
+def generalise_folder(protocol: GeneraliseProtocol) -> Path | None:
+    """The report folder of ``protocol`` if it is a suite of the full benchmark, else None."""
+    return next((folder for full, folder in generalise_runs() if full == protocol), None)
 
 
 def job_arguments(protocol: RailProtocol | LetterProtocol) -> list[str]:

@@ -78,6 +78,7 @@ FILE_KEYS = {
     "out": "a folder",
     "data_dir": "a folder",
     "run": "a list of runs: [[run]] tables",
+    "generalise": "a list of skill names, whose default generalisation suites the file runs",
 }
 KEYS = {**RUN_KEYS, **FILE_KEYS}
 
@@ -115,6 +116,9 @@ class Sweep:
     runs: tuple[SweepRun, ...]
     out: Path
     data_dir: Path | None
+    #: The skills whose default generalisation suite
+    #: (:func:`experiments.protocols.generalise.default_suite`) the file runs.
+    generalise: tuple[str, ...] = ()
 
     @property
     def protocols(self) -> tuple[RailProtocol | LetterProtocol, ...]:
@@ -185,6 +189,13 @@ def _parse(path: Path, raw: dict) -> Sweep:
     for key in ("out", "data_dir"):
         if key in raw and not isinstance(raw[key], str):
             raise SweepFileError(f"{key}: expected {KEYS[key]} (a string), got {raw[key]!r}")
+    generalise = raw.get("generalise", [])
+    if not isinstance(generalise, list) or not all(isinstance(s, str) for s in generalise):
+        raise SweepFileError(f"generalise: expected {KEYS['generalise']}, got {generalise!r}")
+    try:
+        generalise = [get_skill(skill).name for skill in generalise]
+    except UnknownSkillError as exc:
+        raise SweepFileError(f"generalise: {exc}") from None
     tables = raw.get("run")
     if tables is None:
         runs = (_parse_run({k: v for k, v in raw.items() if k in RUN_KEYS}, path),)
@@ -204,6 +215,7 @@ def _parse(path: Path, raw: dict) -> Sweep:
         runs=runs,
         out=out,
         data_dir=here / Path(raw["data_dir"]).expanduser() if "data_dir" in raw else None,
+        generalise=tuple(dict.fromkeys(generalise)),
     )
 
 

@@ -281,22 +281,27 @@ def run_episodes(
     on_outcome: Callable[[EpisodeOutcome], None] = lambda outcome: None,
     row_of: Callable[[EpisodeOutcome], dict] = lambda outcome: outcome.row,
     crash_of: Callable[[EpisodeSpec, str], dict] = lambda spec, reason: crash_row(spec, reason),
+    cells: Sequence[dict] | None = None,
 ) -> None:
     """Run ``specs`` (their results keys ``keys``) with ``executor`` through ``run``: each
     finished episode's ``row_of`` row is added at once and its plot data kept under ``out``,
-    then ``on_outcome`` sees it; a crashed one's row is ``crash_of``. Raises
+    then ``on_outcome`` sees it; a crashed one's row is ``crash_of``. ``cells[i]``, if given,
+    are more columns of episode ``i``'s row (a generalisation episode's perturbation). Raises
     :class:`experiments.running.run.RunInterrupted` on Ctrl-C or SIGTERM, every finished row
     kept."""
 
+    def more(index: int) -> dict:
+        return cells[index] if cells is not None else {}
+
     def finished(index: int, outcome: EpisodeOutcome) -> None:
-        run.table.add(row_of(outcome))
+        run.table.add(more(index) | row_of(outcome))
         save_plot_data(outcome, plot_data_path(out, keys[index]))
         on_outcome(outcome)
 
     def crashed(index: int, reason: str) -> None:
         reason = specs[index].fault or reason  # a method's fault, not the episode's
         log.warning("%s: %s", specs[index].entity_path, reason)
-        run.table.add(crash_of(specs[index], reason))
+        run.table.add(more(index) | crash_of(specs[index], reason))
 
     run.execute(run_spec, specs, executor, desc, finished, crashed)
 

@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 LOCK_NAME = ".lock"
 KIND_NAME = ".job"
 #: The kinds of job, each with its own results.
-JOB_KINDS = ("rail", "letter", "sweep", "lasa")
+JOB_KINDS = ("rail", "letter", "sweep", "lasa", "generalise")
 #: How often a waiting job looks at the lock again, s.
 POLL_SECONDS = 0.2
 
@@ -202,7 +202,7 @@ def _command_kind(command: str) -> str | None:
     """The kind of job a recorded command ran (``python -m experiments.<job>`` or ``mcelmap
     <job>``; ``rail --letter`` is a letter job)."""
     words = command.split()
-    for job in ("sweep", "lasa", "rail"):
+    for job in ("sweep", "lasa", "generalise", "rail"):
         if f"experiments.{job}" in words or job in words[1:2]:
             return "letter" if job == "rail" and "--letter" in words else job
     return None

@@ -1,0 +1,298 @@
+"""The generalisation report: success against perturbation size, with honest statistics.
+
+Per skill (``<out>/README.md``): per axis a figure of success against the perturbation's size,
+one curve per method with its 95% Wilson band (``curves_<axis>.png``), the table behind it
+(every cell ``k/n (lo-hi%)``), each curve's normalised area with its stratified bootstrap
+interval (strata: the levels), the failure reasons per level; the methods compared pair by pair
+on the same episodes (McNemar's exact test); success over every level and axis with a
+stratified bootstrap interval; how many starts the sampler redrew, and why. The index
+(:func:`write_index`, ``reports/generalise/README.md``) aggregates over skills. The statistics
+are :mod:`experiments.reporting.statistics`'.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from experiments.protocols.perturbation import AXES, NONE  # noqa: E402
+from experiments.reporting import statistics as st  # noqa: E402
+from experiments.reporting.figures import method_colours  # noqa: E402
+from experiments.reporting.rail import markdown_table  # noqa: E402
+from experiments.running.files import write_text_atomically  # noqa: E402
+
+#: The columns that identify an episode apart from its method: methods are paired on them.
+EPISODE_COLUMNS = ("axis", "level", "draw", "placement", "start_group", "test_user", "demo")
+
+
+def _success(row: dict) -> bool:
+    return row.get("success") == "True"
+
+
+def _level(row: dict) -> float:
+    return float(row["level"] or 0)
+
+
+def methods_of(rows: Sequence[dict]) -> list[str]:
+    """The methods of ``rows``, in the order they first appear."""
+    return list(dict.fromkeys(r["method"] for r in rows))
+
+
+def curve_cells(rows: Sequence[dict], axis: str) -> dict[str, dict[float, list[bool]]]:
+    """Per method, per level of ``axis`` the outcomes of its episodes; the unperturbed episodes
+    are level 0 of every axis but ``demos`` (whose models learn from fewer demonstrations of
+    their group than the unperturbed ones)."""
+    cells: dict[str, dict[float, list[bool]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        if r["axis"] == axis or (r["axis"] == NONE and axis != "demos"):
+            cells[r["method"]][_level(r)].append(_success(r))
+    return {m: dict(sorted(levels.items())) for m, levels in cells.items()}
+
+
+def curve_area(levels: dict[float, list[bool]]) -> st.Estimate:
+    """A curve's normalised area (1: success at every level) with its stratified bootstrap
+    interval (each level resampled on its own)."""
+    xs = sorted(levels)
+    if len(xs) < 2:
+        return st.Estimate(float("nan"), float("nan"), float("nan"))
+    return st.stratified_interval([levels[x] for x in xs], st.area_under_curve(xs))
+
+
+def pooled_success(rows: Sequence[dict], strata_of=lambda r: (r["axis"], r["level"])
+                   ) -> dict[str, st.Estimate]:  # fmt: skip
+    """Per method the mean success over strata (default: every (axis, level) weighs the same)
+    with its stratified bootstrap interval."""
+    strata: dict[str, dict[tuple, list[bool]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        strata[r["method"]][strata_of(r)].append(_success(r))
+    return {m: st.stratified_interval(list(s.values())) for m, s in strata.items()}
+
+
+def paired_outcomes(rows: Sequence[dict], a: str, b: str) -> tuple[list[bool], list[bool]]:
+    """The outcomes of methods ``a`` and ``b`` on the episodes both ran (paired by
+    :data:`EPISODE_COLUMNS`), in one order."""
+    by_method: dict[str, dict[tuple, bool]] = defaultdict(dict)
+    for r in rows:
+        by_method[r["method"]][tuple(r[c] for c in EPISODE_COLUMNS)] = _success(r)
+    shared = sorted(set(by_method[a]) & set(by_method[b]))
+    return [by_method[a][k] for k in shared], [by_method[b][k] for k in shared]
+
+
+def short_reason(reason: str) -> str:
+    """A failure reason without its numbers, for counting (``ik: cannot follow the path at
+    t = 3.2 s`` and ``... 4.1 s`` are one reason)."""
+    text = reason.removeprefix("crashed: ").split(" (")[0]
+    return re.sub(r"-?\d+(\.\d+)?(e-?\d+)?", "#", text)[:70] or "no success (task not done)"
+
+
+def failure_text(rows: Sequence[dict]) -> str:
+    """The failure reasons of ``rows`` with their counts, most frequent first."""
+    reasons = Counter(short_reason(r["reason"]) for r in rows if not _success(r))
+    return "; ".join(f"{reason} ({n})" for reason, n in reasons.most_common(3)) or "-"
+
+
+def plot_curves(rows: Sequence[dict], axis: str, skill: str, path: Path) -> None:
+    """Success (%) against the level of ``axis``, one curve per method with its 95% Wilson band."""
+    cells = curve_cells(rows, axis)
+    colours = method_colours(methods_of(rows))
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), constrained_layout=True)
+    for method, levels in cells.items():
+        xs = np.array(sorted(levels))
+        k = np.array([sum(levels[x]) for x in xs])
+        n = np.array([len(levels[x]) for x in xs])
+        bands = [st.wilson_interval(int(a), int(b)) for a, b in zip(k, n, strict=True)]
+        low, high = np.array(bands).T
+        ax.plot(xs, 100 * k / n, "o-", color=colours[method], label=method, lw=1.6, ms=4)
+        ax.fill_between(xs, 100 * low, 100 * high, color=colours[method], alpha=0.12, lw=0)
+    meta = AXES[axis]
+    if axis == "demos":
+        ax.invert_xaxis()  # fewer demonstrations to the right: the perturbation grows
+    ax.set_xlabel(f"{meta.title} ({meta.unit})")
+    ax.set_ylabel("success (%), 95% Wilson band")
+    ax.set_ylim(-3, 103)
+    ax.axhline(50, color="0.6", lw=0.8, ls=":")
+    n_episodes = max((len(v) for levels in cells.values() for v in levels.values()), default=0)
+    ax.set_title(f"{skill}: success against {meta.title} ({n_episodes} episodes per point)")
+    ax.legend(fontsize=8, ncol=2, loc="lower left")
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def axis_section(rows: Sequence[dict], axis: str) -> str:
+    """An axis' table: per method every level's success with its interval and the area."""
+    cells = curve_cells(rows, axis)
+    levels = sorted({x for per in cells.values() for x in per})
+    meta = AXES[axis]
+    table = []
+    for method, per in cells.items():
+        entry = {"method": method}
+        for x in levels:
+            outcomes = per.get(x, [])
+            name = "none" if x == 0 else meta.label(x)
+            entry[name] = st.successes_text(outcomes) if outcomes else ""
+        entry["area (95% CI)"] = curve_area(per).text()
+        table.append(entry)
+    failures = []
+    for x in levels:
+        at = [r for r in rows if (r["axis"] == axis and _level(r) == x) or
+              (x == 0 and r["axis"] == NONE and axis != "demos")]  # fmt: skip
+        per_method = [f"{m}: {failure_text([r for r in at if r['method'] == m])}"
+                      for m in methods_of(at) if not all(_success(r) for r in at
+                                                         if r["method"] == m)]  # fmt: skip
+        label = "none" if x == 0 else meta.label(x)
+        failures.append(f"- {label}: " + ("; ".join(per_method) if per_method else "no failure"))
+    return (f"### {meta.title} ({meta.unit})\n\n![{axis}](curves_{axis}.png)\n\n"
+            f"{markdown_table(table)}\n\nFailures per level (reason, count; the three most "
+            f"frequent per method):\n\n" + "\n".join(failures) + "\n")  # fmt: skip
+
+
+def paired_section(rows: Sequence[dict]) -> str:
+    """Every method against the one with the most successes, on the episodes both ran."""
+    methods = methods_of(rows)
+    if len(methods) < 2:
+        return "One method: nothing to compare.\n"
+    totals = {m: sum(_success(r) for r in rows if r["method"] == m) for m in methods}
+    best = max(methods, key=lambda m: (totals[m], -methods.index(m)))
+    table, differ, same = [], [], []
+    for method in methods:
+        if method == best:
+            continue
+        c = st.paired_comparison(*paired_outcomes(rows, best, method))
+        table.append({"method": method, "successes (method vs reference)":
+                      f"{c.successes_b} vs {c.successes_a} of {c.n}",
+                      "only the reference": c.only_a, "only the method": c.only_b,
+                      "McNemar exact p": f"{c.p_value:.2g}"})  # fmt: skip
+        if c.differs:
+            differ.append(f"- {st.paired_sentence(best, method, c)}")
+        else:
+            same.append(f"{method} ({st.p_text(c.p_value)})")
+    cannot = (f"- Cannot be told apart from {best} at this n: {', '.join(same)}."
+              if same else f"- Every other method differs from {best} at p < {st.ALPHA}.")
+    return (f"Every method against the reference, {best} (the most successes), on the episodes "
+            f"both ran (every axis and level):\n\n{markdown_table(table)}\n\n"
+            + "\n".join([*differ, cannot]) + "\n")
+
+
+def sampler_text(sampler) -> str:
+    """How many starts the sampler redrew per level, and why."""
+    lines = []
+    for (axis, level), reasons in sorted(sampler.redrawn.items()):
+        if reasons:
+            counts = Counter(short_reason(r) for r in reasons)
+            why = "; ".join(f"{r} ({n})" for r, n in counts.most_common())
+            lines.append(f"- {AXES[axis].title} {AXES[axis].label(level)}: {len(reasons)} "
+                         f"redrawn ({why})")  # fmt: skip
+    return "\n".join(lines) or "No start was redrawn: every drawn start was reachable."
+
+
+def fit_text(fits) -> str:
+    """The fits: how many per method, their median time and any fault."""
+    per: dict[str, list] = defaultdict(list)
+    for fit, outcome in fits:
+        per[fit.method.spec].append(outcome)
+    table = [{"method": m, "fits": len(o),
+              "median fit (s)": f"{np.nanmedian([x.seconds for x in o]):.3f}",
+              "failed": sum(bool(x.fault) for x in o)} for m, o in per.items()]  # fmt: skip
+    return markdown_table(table)
+
+
+def write_report(out: Path, protocol, rows: Sequence[dict], fits, sampler, *, command: str,
+                 executor: str, computed: dict, elapsed: float) -> Path:  # fmt: skip
+    """``out/README.md`` and the curves of ``rows`` (the results of the current code)."""
+    axes = [axis for axis, _ in protocol.run_levels if any(r["axis"] == axis for r in rows)]
+    for axis in axes:
+        plot_curves(rows, axis, protocol.skill, out / f"curves_{axis}.png")
+    pooled = pooled_success(rows)
+    ranked = sorted(pooled.items(), key=lambda x: -x[1].value)
+    overall = markdown_table([{"method": m, "success over levels (95% CI)": e.percent_text()}
+                              for m, e in ranked])  # fmt: skip
+    levels = "; ".join(f"{AXES[a].title}: {', '.join(AXES[a].label(v) for v in lv)}"
+                       for a, lv in protocol.run_levels)  # fmt: skip
+    ran = computed.get("ran", 0)
+    speed = (f"{ran} episodes were run in {computed.get('elapsed_seconds', elapsed):.0f} s on "
+             f"{executor}" if ran else "No episode was run by the last command")  # fmt: skip
+    text = (
+        f"# Generalisation: {protocol.skill}\n\n"
+        f"Rebuilt by `{command}`. {speed}; {len(rows)} episodes in this report "
+        f"({protocol.run_episodes} per level and method, dealt round-robin over the training "
+        f"groups; one model per object placement and start pose, as the RAIL job's default). "
+        f"Levels: {levels}. Level 0 (`none`) is the unperturbed reproduction of the same "
+        f"demonstrations; the `demos` axis' models learn from k of their group's demonstrations "
+        f"and reproduce one left out, to the scene's goal. Every method runs the same episodes "
+        f"(`python -m experiments.generalise --help` and "
+        f"`experiments/protocols/perturbation.py` say how they are drawn).\n\n"
+        f"Success is a share of episodes with its 95% Wilson interval; a curve's area is the "
+        f"trapezoid of its success over the levels divided by their range (1: success at every "
+        f"level), with a stratified bootstrap 95% interval (each level's episodes resampled on "
+        f"their own, {st.N_RESAMPLES} resamples).\n\n"
+        f"## Success over every axis and level\n\n{overall}\n\n"
+        f"## Paired comparisons\n\n{paired_section(rows)}\n"
+        f"## Per axis\n\n" + "\n".join(axis_section(rows, a) for a in axes) +
+        f"\n## Starts redrawn\n\n{sampler_text(sampler)}\n\n## Fits\n\n{fit_text(fits)}\n"
+    )  # fmt: skip
+    write_text_atomically(out / "README.md", text)
+    return out / "README.md"
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a generalisation results.csv."""
+    with open(path, newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def headline(rows_by_skill: dict[str, list[dict]]) -> list[dict]:
+    """Per skill and axis the method whose curve has the largest area, with its interval, and
+    the runner-up's."""
+    table = []
+    for skill, rows in rows_by_skill.items():
+        for axis in AXES:
+            cells = curve_cells(rows, axis)
+            if not any(r["axis"] == axis for r in rows):
+                continue
+            areas = sorted(((curve_area(per), m) for m, per in cells.items()),
+                           key=lambda x: -x[0].value)  # fmt: skip
+            entry = {"skill": skill, "axis": AXES[axis].title,
+                     "holds up furthest (area, 95% CI)": f"{areas[0][1]} {areas[0][0].text()}"}
+            if len(areas) > 1:
+                entry["next"] = f"{areas[1][1]} {areas[1][0].text()}"
+            table.append(entry)
+    return table
+
+
+def write_index(root: Path, skills: Sequence[str]) -> Path:
+    """``root/README.md``: the headline per skill and axis and the success of each method over
+    every skill, axis and level (stratified bootstrap: each (skill, axis, level) a stratum)."""
+    rows_by_skill = {s: read_rows(root / s / "results.csv") for s in skills
+                     if (root / s / "results.csv").exists()}  # fmt: skip
+    if not rows_by_skill:
+        raise FileNotFoundError(f"no generalisation results under {root}")
+    every = [r for rows in rows_by_skill.values() for r in rows]
+    pooled = pooled_success(every, lambda r: (r["skill"], r["axis"], r["level"]))
+    ranked = sorted(pooled.items(), key=lambda x: -x[1].value)
+    overall = markdown_table([{"method": m, "success over skills and levels (95% CI)":
+                               e.percent_text()} for m, e in ranked])  # fmt: skip
+    links = "\n".join(f"- [{s}]({s}/README.md)" for s in rows_by_skill)
+    text = (
+        "# Generalisation benchmark\n\nRebuilt by `python -m experiments.generalise summary` "
+        "from the per-skill runs below. Each method's success as the start, the object or the "
+        "number of demonstrations moves away from what was demonstrated.\n\n"
+        "## Which method holds up furthest\n\nPer skill and axis, the method whose success "
+        "curve has the largest normalised area (1: success at every level), with its "
+        "stratified bootstrap 95% interval, and the next one; overlapping intervals mean the "
+        "order is not settled at this n.\n\n"
+        f"{markdown_table(headline(rows_by_skill))}\n\n"
+        "## Success over every skill, axis and level\n\nEach (skill, axis, level) weighs the "
+        f"same; stratified bootstrap 95% intervals.\n\n{overall}\n\n{links}\n"
+    )
+    write_text_atomically(root / "README.md", text)
+    return root / "README.md"
