@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from experiments.reporting.statistics import successes_text  # noqa: E402
 from experiments.running.episodes import EpisodeOutcome  # noqa: E402
 from experiments.running.files import write_text_atomically  # noqa: E402
 
@@ -55,7 +56,8 @@ def write_letter_report(
               "tracking RMS (mm)", "stopped or invalid"]  # fmt: skip
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
-        cells = [r["method"], r["success"], f"{number(r['pen_on_fraction']):.2f}",
+        cells = [r["method"], successes_text([r["success"] == "True"]),
+                 f"{number(r['pen_on_fraction']):.2f}",
                  f"{number(r['ink_frechet_mm']):.2f}", f"{number(r['ink_angular']):.3f}",
                  f"{number(r['ink_jerk']):.3g}", f"{1e3 * number(r['tracking_rms']):.2f}",
                  "; ".join(t for t in (r["reason"], r["invalid_reason"]) if t)]  # fmt: skip
@@ -66,7 +68,9 @@ def write_letter_report(
         f"demonstrations are scaled to {100 * size_m:.0f} cm and laid on the board; each "
         f"method's path is drawn with the spring-loaded pen on the simulated UR5e in "
         f"{duration_s:.0f} s, and its ink trace is scored against the demonstrations (mm, "
-        f"on the board plane; see `experiments/protocols/letters.py`).\n\n"
+        f"on the board plane; see `experiments/protocols/letters.py`). Each method draws the "
+        "letter once: its success is 1/1 or 0/1, with the 95% Wilson interval of one "
+        "episode.\n\n"
         + "\n".join(lines)
         + "\n\n![ink](ink.png)\n",
     )

@@ -22,6 +22,7 @@ from envs import Skill, get_skill  # noqa: E402
 from experiments.protocols.rail import ALL_STARTS  # noqa: E402
 from experiments.protocols.rail import GROUPINGS as PROTOCOL_GROUPINGS  # noqa: E402
 from experiments.reporting.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
+from experiments.reporting.statistics import rate_text  # noqa: E402
 from experiments.running.episodes import EpisodeOutcome  # noqa: E402
 from experiments.running.files import write_text_atomically  # noqa: E402
 
@@ -137,7 +138,8 @@ def _is_true(cell: object) -> bool:
 
 
 def _success(rows: list[dict]) -> str:
-    return f"{sum(_is_true(x['success']) for x in rows)}/{len(rows)}"
+    """The successes of ``rows`` with their 95% Wilson interval: ``45/47 (86-99%)``."""
+    return rate_text(sum(_is_true(x["success"]) for x in rows), len(rows))
 
 
 def summary_rows(
@@ -638,7 +640,8 @@ Training groups:
 
 ## Success
 
-Successful episodes per method, the groupings side by side.
+Successful episodes per method, the groupings side by side; each count k/n is followed by its
+95% Wilson interval.
 
 {markdown_table(success_rows([o.row for o in outcomes]))}
 
@@ -698,7 +701,7 @@ def write_index(root: Path) -> Path:
                 notes = [f"{n} {what}" for n, what in ((stopped, "stopped"), (invalid, "invalid"))
                          if n]  # fmt: skip
                 note = f" ({', '.join(notes)})" if notes else ""
-                success[method][column] = f"{ok}/{len(group_rows)}{note}"
+                success[method][column] = f"{rate_text(ok, len(group_rows))}{note}"
     table = markdown_table(
         [{"method": m, **{c: success[m].get(c, "") for c in columns}} for m in sorted(success)]
     )
@@ -712,7 +715,8 @@ def write_index(root: Path) -> Path:
         "failures, so it is not a success), "
         "per skill and training grouping: per start pose (`--group start`, one model per "
         "object placement and start pose, the paper's protocol) or per placement (`--group "
-        "placement`, one model over all start poses).\n\n"
+        "placement`, one model over all start poses). Each count k/n is followed by its 95% "
+        "Wilson interval (the success rates consistent with those n episodes).\n\n"
         f"{table}\n\n{links}\n"
     )
     return path

@@ -224,7 +224,8 @@ def test_summary_indexes_every_skill_run(tmp_path):
                 writer.writerow({"method": "mc-elmap", "success": ok, "reason": ""})
     assert rail.main(["summary", "--reports", str(tmp_path)]) == 0
     text = (tmp_path / "README.md").read_text()
-    assert "| mc-elmap | 1/2 | 1/1 |" in text and "(press/README.md)" in text
+    assert "| mc-elmap | 1/2 (9-91%) | 1/1 (21-100%) |" in text and "(press/README.md)" in text
+    assert "95% Wilson interval" in text
     with pytest.raises(SystemExit) as info:
         rail.main(["summary", "--reports", str(tmp_path / "empty")])
     assert info.value.code == 2
@@ -240,7 +241,38 @@ def test_summary_puts_both_groupings_of_a_skill_side_by_side(tmp_path):
     assert rail.main(["summary", "--reports", str(tmp_path)]) == 0
     text = (tmp_path / "README.md").read_text()
     assert "| method | push (per start pose) | push (per placement) |" in text
-    assert "| mccb | 2/2 | 0/1 |" in text
+    assert "| mccb | 2/2 (34-100%) | 0/1 (0-79%) |" in text
+
+
+def test_summary_keeps_the_stopped_and_invalid_note_after_the_interval(tmp_path):
+    (tmp_path / "press").mkdir()
+    fields = ["method", "success", "reason", "completed", "valid"]
+    with open(tmp_path / "press" / "results.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        for row in (("True", "", "True", "True"), ("False", "start unreachable", "False", ""),
+                    ("False", "", "True", "False")):  # fmt: skip
+            writer.writerow(dict(zip(fields, ("mccb", *row), strict=True)))
+    assert rail.main(["summary", "--reports", str(tmp_path)]) == 0
+    text = (tmp_path / "README.md").read_text()
+    assert "| mccb | 1/3 (6-79%) (1 stopped, 1 invalid) |" in text
+
+
+def test_a_letter_report_gives_each_success_its_interval(tmp_path):
+    from experiments.reporting.letters import write_letter_report
+    from experiments.running.episodes import EpisodeOutcome
+
+    demo = np.linspace([0.0, 0.0, 0.0], [0.1, -0.1, 0.0], 20)
+    scores = {"pen_on_fraction": "0.9", "ink_frechet_mm": "1.5", "ink_angular": "0.1",
+              "ink_jerk": "2.0", "tracking_rms": "1e-4", "reason": "", "invalid_reason": ""}
+    rows = [{"method": "mc-elmap", "success": "True", **scores},
+            {"method": "dmp", "success": "False", **scores}]  # fmt: skip
+    outcomes = [EpisodeOutcome(row, None, {"ink": demo}, demo, demo) for row in rows]
+    write_letter_report(tmp_path, "RShape", "mcelmap rail --letter RShape", rows, outcomes,
+                        [demo], 0.2, 10.0)  # fmt: skip
+    text = (tmp_path / "README.md").read_text()
+    assert "| mc-elmap | 1/1 (21-100%) |" in text and "| dmp | 0/1 (0-79%) |" in text
+    assert "95% Wilson interval" in text
 
 
 def test_without_data_the_job_downloads_first_and_says_how_when_offline(
@@ -303,7 +335,8 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
               "per start pose, all | per placement, placement 0 | per placement, placement 1 | "
               "per placement, all |")  # fmt: skip
     assert header in text
-    assert f"| {spec} | 2/2 | 2/2 | 4/4 | 1/2 | 1/2 | 2/4 |" in text
+    assert (f"| {spec} | 2/2 (34-100%) | 2/2 (34-100%) | 4/4 (51-100%) | 1/2 (9-91%) | "
+            "1/2 (9-91%) | 2/4 (15-85%) |") in text
     assert "`--group start`, the paper's protocol" in text and "`--group placement`" in text
     assert '| {"stretch_gain": 1} |' in text
     assert "user 2 demo 0: invalid: 3 IK failures" in text
