@@ -22,7 +22,14 @@ from envs import Skill, get_skill  # noqa: E402
 from experiments.protocols.rail import ALL_STARTS  # noqa: E402
 from experiments.protocols.rail import GROUPINGS as PROTOCOL_GROUPINGS  # noqa: E402
 from experiments.reporting.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
-from experiments.reporting.statistics import rate_text  # noqa: E402
+from experiments.reporting.statistics import (  # noqa: E402
+    ALPHA,
+    PairedComparison,
+    p_text,
+    paired_comparison,
+    paired_sentence,
+    rate_text,
+)
 from experiments.running.episodes import EpisodeOutcome  # noqa: E402
 from experiments.running.files import write_text_atomically  # noqa: E402
 
@@ -193,6 +200,108 @@ def success_rows(rows: list[dict]) -> list[dict]:
                 entry[name] = _success(members) if members else ""
         table.append(entry)
     return table
+
+
+#: The columns that name an episode within a training grouping: every method of the grouping
+#: reproduces the same test demonstrations, so two methods' rows with the same values pair up.
+EPISODE_KEY = ("placement", "start_group", "test_user", "demo")
+
+
+def _episode_key(row: dict) -> tuple[str, ...]:
+    """The row's :data:`EPISODE_KEY` values as strings (a row without ``start_group``: all)."""
+    return tuple(str(row.get(column, ALL_STARTS if column == "start_group" else ""))
+                 for column in EPISODE_KEY)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class GroupingComparisons:
+    """The methods of one training grouping against its reference, the method with the most
+    successes (ties: the first by name), each on the episodes both ran.
+
+    Attributes:
+        group: the training grouping (``""``: a run without groupings).
+        reference: the reference method.
+        comparisons: (method, :func:`~experiments.reporting.statistics.paired_comparison` of
+            the method (``a``) against the reference (``b``)), by method name; a method with
+            no episode in common with the reference has a comparison of ``n`` 0.
+    """
+
+    group: str
+    reference: str
+    comparisons: tuple[tuple[str, PairedComparison], ...]
+
+
+def paired_comparisons(rows: list[dict]) -> list[GroupingComparisons]:
+    """Per training grouping (report order), every method compared with the grouping's most
+    successful one on the same episodes (rows matched by :data:`EPISODE_KEY`), by McNemar's
+    exact test. ``rows`` are results.csv rows (or outcome rows) of one skill."""
+    outcomes: dict[str, dict[str, dict[tuple[str, ...], bool]]] = defaultdict(dict)
+    for row in rows:
+        by_episode = outcomes[_row_group(row)].setdefault(row["method"], {})
+        by_episode[_episode_key(row)] = _is_true(row["success"])
+    result = []
+    for group in sorted(outcomes, key=_group_rank):
+        methods = outcomes[group]
+        reference = max(sorted(methods), key=lambda m: sum(methods[m].values()))
+        comparisons = []
+        for method in sorted(set(methods) - {reference}):
+            shared = sorted(set(methods[method]) & set(methods[reference]))
+            comparison = paired_comparison([methods[method][k] for k in shared],
+                                           [methods[reference][k] for k in shared])  # fmt: skip
+            comparisons.append((method, comparison))
+        result.append(GroupingComparisons(group, reference, tuple(comparisons)))
+    return result
+
+
+def _alike_sentence(reference: str, alike: list[tuple[str, PairedComparison]]) -> str:
+    """The methods of ``alike`` (method, comparison) cannot be told apart from ``reference``:
+    at one ``n = 47`` when every comparison has the same n, else each with its own n."""
+    sizes = {c.n for _, c in alike}
+    if len(sizes) == 1:
+        names, at = ", ".join(f"`{m}`" for m, _ in alike), f"n = {sizes.pop()}"
+    else:
+        names, at = ", ".join(f"`{m}` (n = {c.n})" for m, c in alike), "these n"
+    return f"{names} cannot be told apart from `{reference}` at {at} (McNemar exact p >= {ALPHA})."
+
+
+def _paired_text(grouping: GroupingComparisons) -> str:
+    """One grouping's comparisons: the table, a sentence per significant difference and one
+    naming the methods that cannot be told apart from the reference."""
+    reference = grouping.reference
+    compared = [(m, c) for m, c in grouping.comparisons if c.n]
+    unpaired = [f"`{m}`" for m, c in grouping.comparisons if not c.n]
+    if not compared:
+        lines = [f"`{reference}` has no other method to compare with on the same episodes."]
+        if unpaired:
+            lines.append(f"No episode in common with `{reference}`: {', '.join(unpaired)}.")
+        return "\n\n".join(lines)
+    table = markdown_table([
+        {"method": f"`{m}`",
+         "successes vs reference": f"{c.successes_a}/{c.n} vs {c.successes_b}/{c.n}",
+         "only the method succeeds": c.only_a,
+         "only the reference succeeds": c.only_b,
+         "McNemar exact": p_text(c.p_value)}
+        for m, c in compared
+    ])  # fmt: skip
+    lines = [f"Reference: `{reference}` (the most successes).", table]
+    lines += [paired_sentence(f"`{m}`", f"`{reference}`", c) for m, c in compared if c.differs]
+    alike = [(m, c) for m, c in compared if not c.differs]
+    if alike:
+        lines.append(_alike_sentence(reference, alike))
+    else:
+        lines.append(f"Every method compared differs from `{reference}` (p < {ALPHA}).")
+    if unpaired:
+        lines.append(f"No episode in common with `{reference}`: {', '.join(unpaired)}.")
+    return "\n\n".join(lines)
+
+
+def paired_text(rows: list[dict]) -> str:
+    """The report's paired comparisons (:func:`paired_comparisons`), a part per grouping under
+    its heading."""
+    return "\n\n".join(
+        f"### {GROUP_HEADINGS.get(g.group, g.group)}\n\n{_paired_text(g)}"
+        for g in paired_comparisons(rows)
+    )
 
 
 def markdown_table(rows: list[dict]) -> str:
@@ -644,6 +753,16 @@ Successful episodes per method, the groupings side by side; each count k/n is fo
 95% Wilson interval.
 
 {markdown_table(success_rows([o.row for o in outcomes]))}
+
+## Paired comparisons
+
+Within a training grouping every method reproduces the same test episodes (placement, start
+group, test user, demonstration). Each method is compared with the grouping's most successful
+one (the reference; of methods with as many successes, the first by name) on the episodes both
+ran, by McNemar's exact test on the discordant episodes (those only one of the two succeeds
+on); p < {ALPHA} counts as a difference.
+
+{paired_text([o.row for o in outcomes])}
 
 ## Summary
 

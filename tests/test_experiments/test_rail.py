@@ -310,6 +310,67 @@ def _outcome(group, start_group, method, config, user, success):
     return EpisodeOutcome(row, None, {}, path, path)
 
 
+def _paired_row(group, method, placement, user, demo, success):
+    return {"group": group, "method": method, "placement": str(placement), "start_group": "0",
+            "test_user": str(user), "demo": str(demo), "success": str(success)}  # fmt: skip
+
+
+def _paired_rows() -> list[dict]:
+    """20 episodes of one grouping: `winner` succeeds on all, `loser` on the first 10 (its rows
+    reversed: pairing is by episode, not by position), `close` on all but one; the other
+    grouping's reference is `loser`."""
+    episodes = [(placement, user, demo) for placement in (0, 1) for user in (7, 8)
+                for demo in range(5)]  # fmt: skip
+    rows = [_paired_row("start", "winner", *e, True) for e in episodes]
+    rows += [_paired_row("start", "loser", *e, k < 10) for k, e in enumerate(episodes)][::-1]
+    rows += [_paired_row("start", "close", *e, k != 3) for k, e in enumerate(episodes)]
+    rows += [_paired_row("placement", m, 0, 7, 0, m == "loser") for m in ("winner", "loser")]
+    return rows
+
+
+def test_paired_comparisons_test_each_method_against_the_most_successful_on_the_same_episodes():
+    from experiments.reporting import rail as rail_report
+
+    start, placement = rail_report.paired_comparisons(_paired_rows())
+    assert (start.group, start.reference, placement.reference) == ("start", "winner", "loser")
+    comparisons = dict(start.comparisons)
+    loser, close = comparisons["loser"], comparisons["close"]
+    assert (loser.n, loser.successes_a, loser.successes_b) == (20, 10, 20)
+    assert (loser.only_a, loser.only_b) == (0, 10)
+    # McNemar's exact test: two-sided binomial(10, 1/2) of 0 discordant pairs against 10.
+    assert loser.p_value == pytest.approx(2 * 0.5**10) and loser.differs
+    assert (close.only_a, close.only_b, close.p_value) == (0, 1, 1.0) and not close.differs
+
+
+def test_the_paired_section_names_the_winner_and_the_methods_it_cannot_be_told_apart_from():
+    from experiments.reporting import rail as rail_report
+
+    text = rail_report.paired_text(_paired_rows())
+    start, placement = text.split("### One model per placement over all start poses")
+    assert "### One model per placement and start pose" in start
+    assert "Reference: `winner` (the most successes)." in start
+    assert "| `loser` | 10/20 vs 20/20 | 0 | 10 | p = 0.002 |" in start
+    assert "| `close` | 19/20 vs 20/20 | 0 | 1 | p = 1 |" in start
+    assert ("`winner` succeeds more often than `loser` (10/20 vs 20/20; discordant episodes 0 "
+            "for `loser`, 10 for `winner`; McNemar exact p = 0.002).") in start  # fmt: skip
+    assert "`close` cannot be told apart from `winner` at n = 20 (McNemar exact p >= 0.05)." in (
+        start)
+    assert "succeeds more often than `close`" not in start
+    assert "Reference: `loser`" in placement and "`winner` cannot be told apart" in placement
+    without_close = [r for r in _paired_rows() if r["method"] != "close" and r["group"] == "start"]
+    assert "Every method compared differs from `winner` (p < 0.05)." in rail_report.paired_text(
+        without_close)
+
+
+def test_a_method_without_episodes_in_common_with_the_reference_is_not_compared():
+    from experiments.reporting import rail as rail_report
+
+    rows = [_paired_row("start", "a", 0, 7, 0, True), _paired_row("start", "b", 1, 7, 0, False)]
+    text = rail_report.paired_text(rows)
+    assert "`a` has no other method to compare with on the same episodes." in text
+    assert "No episode in common with `a`: `b`." in text and "McNemar exact |" not in text
+
+
 def test_report_puts_both_groupings_side_by_side(tmp_path):
     from experiments.reporting import rail as rail_report
 
@@ -340,6 +401,9 @@ def test_report_puts_both_groupings_side_by_side(tmp_path):
     assert "`--group start`, the paper's protocol" in text and "`--group placement`" in text
     assert '| {"stretch_gain": 1} |' in text
     assert "user 2 demo 0: invalid: 3 IK failures" in text
+    assert "## Paired comparisons" in text
+    paired = text.split("## Paired comparisons")[1].split("\n## ")[0]
+    assert paired.count(f"`{spec}` has no other method to compare with") == 2
     assert rail_report._panel_title("start", spec, 0, fits) == (
         f"{spec}\nplacement 0, per start pose (starts 0, 1, 2)"
     )
