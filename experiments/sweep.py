@@ -237,7 +237,8 @@ def write_reports(sweep: Sweep, run: Run, current: list[dict], plans: dict, star
     text = (
         f"# Sweep `{sweep.path.name}`\n\nRebuilt by `{command}`: "
         f"{sum(counts.values())} episodes ({', '.join(f'{s} {n}' for s, n in counts.items())}), "
-        f"{run.ran} run now on {executor_name}; {took}. Rows in `results.csv`.\n\n"
+        f"{run.ran} run now on {executor_name}; {took}. Rows in `results.csv`. Each success "
+        "count k/n is followed by its 95% Wilson interval.\n\n"
         + "\n\n".join(sections)
         + "\n"
     )

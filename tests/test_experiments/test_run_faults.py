@@ -470,6 +470,7 @@ def test_a_sweep_rerun_that_runs_nothing_keeps_the_sweeps_timing(tmp_path, capsy
     assert again["this_run"]["ran"] == 0
     index = " ".join((out / "README.md").read_text().split())
     assert "0 run now" in index
+    assert "followed by its 95% Wilson interval" in index
     assert "the rows were computed by an earlier run of the same command on " in index
     report = " ".join((out / "reach/README.md").read_text().split())
     assert "no episodes run by this command" in report
