@@ -19,7 +19,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mcelmap import _clustering
+try:
+    from mcelmap import _clustering
+except ImportError as exc:  # a source tree without its build shadows the installed package
+    raise ImportError(
+        f"mcelmap's compiled extension _clustering is missing from {__file__.rsplit('/', 1)[0]}: "
+        "this source tree has not been built (pip install -e .), or it shadows an installed "
+        "mcelmap (run from outside the checkout)"
+    ) from exc
 from mcelmap.demonstrations import DemonstrationSet
 
 # Bounds must clear each other by this much of the coordinates' magnitude: it absorbs the

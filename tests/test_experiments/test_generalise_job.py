@@ -26,7 +26,10 @@ def _rows(out) -> list[dict]:
         return [{k: v for k, v in r.items() if k not in TIMING} for r in csv.DictReader(handle)]
 
 
-def test_a_small_suite_reports_curves_with_intervals_and_reruns_bit_for_bit(tmp_path, capsys):
+def test_a_small_suite_reports_curves_with_intervals_and_reruns_bit_for_bit(
+    tmp_path, capsys, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)  # Ray's workers import from here: the installed package
     out = tmp_path / "press"
     assert generalise.main(_argv(out, "--jobs", "2")) == 0
     rows = _rows(out)

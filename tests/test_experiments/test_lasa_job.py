@@ -52,8 +52,12 @@ def test_bad_flags_are_reported(capsys):
 
 
 @pytest.mark.slow
-def test_lasa_on_ray_gives_the_rows_of_the_process_pool(tmp_path):
+def test_lasa_on_ray_gives_the_rows_of_the_process_pool(tmp_path, monkeypatch):
     """The LASA job runs through the run layer on either executor, with the same rows."""
+    # Ray's workers import from the driver's working directory: outside the checkout they
+    # import the installed package, as a user's do (a non-editable install has no compiled
+    # extension in the source tree).
+    monkeypatch.chdir(tmp_path)
     argv = ["--shapes", "NShape", "--methods", "cartesian,dmp", "--jobs", "2"]
     assert lasa.main([*argv, "--out", str(tmp_path / "local")]) == 0
     assert lasa.main([*argv, "--executor", "ray", "--out", str(tmp_path / "ray")]) == 0

@@ -152,7 +152,8 @@ def test_two_jobs_on_one_folder_lose_no_row(tmp_path):
     the first runs. Without --wait the second stops at once naming the first; with --wait it
     runs after it; every row of both is in results.csv."""
     out = tmp_path / "press"
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    # cwd outside the checkout, no PYTHONPATH: the jobs import the installed package
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     first = subprocess.Popen(_concurrent_argv(out, "cartesian"), cwd=tmp_path, env=env,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 120
