@@ -1,8 +1,8 @@
 """The generalisation job: each method's success as its episodes move away from the demonstrations.
 
 ``python -m experiments.generalise [run] --skill press [--method SPEC]
-[--axes start,shift,yaw,demos] [--start 10,25,40] [--shift 2,5,20] [--yaw 5,15,30]
-[--demos 4,2,1] [--episodes 10] [--smoke] [--out DIR] [--data-dir DIR] [--jobs N]
+[--axes start,shift,yaw,demos] [--start 10,25,40] [--shift 2,5,20] [--yaw 10,30,60]
+[--demos 4,2,1] [--episodes 8] [--smoke] [--out DIR] [--data-dir DIR] [--jobs N]
 [--executor local|ray [--address HOST:PORT]]``
 ``python -m experiments.generalise summary``   (reports/generalise/README.md: every skill)
 (also ``mcelmap generalise ...``)

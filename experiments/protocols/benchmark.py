@@ -84,9 +84,13 @@ def job_arguments(protocol: RailProtocol | LetterProtocol) -> list[str]:
 
 
 def markdown_table() -> str:
-    """The full benchmark as a Markdown table: each run's command and report folder."""
+    """The full benchmark as a Markdown table: each run's (and generalisation suite's) command
+    and report folder."""
     lines = ["| report | command |", "|---|---|"]
     for protocol, folder in full_runs():
         command = " ".join(["python -m experiments.rail", *job_arguments(protocol)])
+        lines.append(f"| `{folder}/` | `{command}` |")
+    for protocol, folder in generalise_runs():
+        command = f"python -m experiments.generalise --skill {protocol.skill}"
         lines.append(f"| `{folder}/` | `{command}` |")
     return "\n".join(lines)

@@ -57,20 +57,21 @@ GROUPING = "start"
 #: The methods of the default suite: one of each family (the paper's faces of MC-Elmap and
 #: the per-node weightings run with ``--method``).
 DEFAULT_METHODS = "mc-elmap,cartesian,uniform,mccb,lte,dmp,promp"
-#: Episodes per level and method in the default suite (the suite of the four skills, 3640
-#: episodes, fits within 20 minutes on 2 cores).
-EPISODES_PER_LEVEL = 10
+#: Episodes per level and method in the default suite: the four skills' suites (2912
+#: episodes) run within 20 minutes on 2 cores.
+EPISODES_PER_LEVEL = 8
 #: The default levels of each axis (in its unit: cm, deg, demonstrations), chosen on a pilot
-#: (press, users 1-8, 6 episodes per level, levels start 10-40 cm, shift 2-20 cm, yaw
-#: 5-60 deg, demos 4-1): the best method (DMP, MCCB) still presses 6/6 from starts 40 cm off
-#: (further, most drawn starts are out of the arm's reach) and 5/6 with the panel moved
-#: 20 cm, but none holds past a 30 deg turn (DMP 0/6, LTE 1/6), and every method keeps
-#: 60-83% from one demonstration. So only the yaw axis brings the best method below 50%
-#: within what the arm can do; the start and shift ranges end where the scene does.
+#: (users 1-8, 6 episodes per level and method, start 10-40 cm, shift 2-20 cm, yaw 5-60 deg,
+#: demos 4-1; press, push and reach): no method falls below 50% on press or push from starts
+#: up to 40 cm off (DMP and MCCB 6/6) and beyond that most drawn starts are out of the arm's
+#: reach (40 cm: 35 redraws for 42 push starts, 91 for 42 reach starts); DMP pushes 5/6 with
+#: the block moved 20 cm, and on press and push every method falls below 50% by a 60 deg turn
+#: (press already at 30: DMP 0/6). With one demonstration every method keeps 60-100%.
+#: Reach's target moves with its goal, so only ProMP's curves fall there (0/6 from 10 cm).
 DEFAULT_LEVELS = {
     "start": (10.0, 25.0, 40.0),
     "shift": (2.0, 5.0, 20.0),
-    "yaw": (5.0, 15.0, 30.0),
+    "yaw": (10.0, 30.0, 60.0),
     "demos": (4.0, 2.0, 1.0),
 }
 #: A smoke run: the first training group, this many episodes per level, the first level of
@@ -301,6 +302,7 @@ def _episode(
         params=fit.method.params_json,
         code_version=version,
         fault=fault,
+        variant=trial.perturbation.variant,
     )
 
 

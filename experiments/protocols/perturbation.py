@@ -99,6 +99,11 @@ class Perturbation:
         turned = np.array([c * rel[0] - s * rel[1], s * rel[0] + c * rel[1], rel[2]])
         return obj[:3] + self.shift + turned
 
+    @property
+    def variant(self) -> str:
+        """The perturbation as the last part of an entity path: ``<axis>_<level>/draw_<d>``."""
+        return f"{self.axis}_{self.level:g}/draw_{self.draw}"
+
     def cells(self) -> dict:
         """The perturbation's results columns (offsets in m, yaw in rad)."""
         return {

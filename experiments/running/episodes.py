@@ -86,6 +86,9 @@ class EpisodeSpec:
     #: ``reproduce returned None``, ``path has NaN``, ``fit timed out after 600 s``...; the
     #: episode is not run, its row is a crash row with this reason.
     fault: str = ""
+    #: What sets the episode apart from others of the same demonstration and model (a
+    #: generalisation episode's ``<axis>_<level>/draw_<d>``): the last part of its entity path.
+    variant: str = ""
 
     def identity(self) -> dict:
         """The row's identity fields (those of :class:`experiments.running.episode_row.EpisodeRow`
@@ -110,13 +113,15 @@ class EpisodeSpec:
 
     @property
     def entity_path(self) -> str:
-        """``<skill>[/<group>]/placement_<p>/<method>/user_<u>/demo_<d>``; the characters of a
-        method spec that an entity path cannot hold (``:``, ``=``, ``,`` ...) become ``_``."""
+        """``<skill>[/<group>]/placement_<p>/<method>/user_<u>/demo_<d>[/<variant>]``; the
+        characters of a method spec or variant that an entity path cannot hold (``:``, ``=``,
+        ``,`` ...) become ``_``."""
         method = _ENTITY_UNSAFE.sub("_", self.method)
         group = f"{self.group}/" if self.group else ""
+        variant = f"/{_ENTITY_UNSAFE.sub('_', self.variant)}" if self.variant else ""
         return (
             f"{self.skill}/{group}placement_{self.placement}/{method}/user_{self.test_user}/"
-            f"demo_{self.demo}"
+            f"demo_{self.demo}{variant}"
         )
 
 

@@ -31,7 +31,8 @@ def test_a_small_suite_reports_curves_with_intervals_and_reruns_bit_for_bit(
 ):
     monkeypatch.chdir(tmp_path)  # Ray's workers import from here: the installed package
     out = tmp_path / "press"
-    assert generalise.main(_argv(out, "--jobs", "2")) == 0
+    assert generalise.main(_argv(out, "--jobs", "2", "--record", str(tmp_path / "g.rrd"))) == 0
+    assert (tmp_path / "g.rrd").stat().st_size > 0
     rows = _rows(out)
     # 2 methods x 2 episodes x (the unperturbed level and one level of two axes)
     assert len(rows) == 2 * 2 * 3

@@ -133,6 +133,7 @@ def test_the_plan_is_the_same_twice_and_keys_every_episode_once():
             for s, c in zip(specs, cells, strict=True)]
     assert len(set(keys)) == len(keys)
     assert cells == again_cells
+    assert len({s.entity_path for s in specs}) == len(specs)  # a recording keeps them apart
     assert all(np.array_equal(a.path, b.path) for a, b in zip(specs, again, strict=True))
     # every method runs the same perturbed episodes
     by_method = {m: [(c["axis"], c["draw"], c["offset_x"], s.test_user) for s, c in
