@@ -104,15 +104,19 @@ def plot_curves(rows: Sequence[dict], axis: str, skill: str, path: Path) -> None
     """Success (%) against the level of ``axis``, one curve per method with its 95% Wilson band."""
     cells = curve_cells(rows, axis)
     colours = method_colours(methods_of(rows))
-    fig, ax = plt.subplots(figsize=(7.0, 4.2), constrained_layout=True)
-    for method, levels in cells.items():
+    fig, ax = plt.subplots(figsize=(8.0, 4.2), constrained_layout=True)
+    span = max((x for levels in cells.values() for x in levels), default=1.0) or 1.0
+    for index, (method, levels) in enumerate(cells.items()):
+        # Each method's points a little to the side, so that equal curves do not hide.
+        nudge = (index - (len(cells) - 1) / 2) * 0.006 * span
         xs = np.array(sorted(levels))
         k = np.array([sum(levels[x]) for x in xs])
         n = np.array([len(levels[x]) for x in xs])
         bands = [st.wilson_interval(int(a), int(b)) for a, b in zip(k, n, strict=True)]
         low, high = np.array(bands).T
-        ax.plot(xs, 100 * k / n, "o-", color=colours[method], label=method, lw=1.6, ms=4)
-        ax.fill_between(xs, 100 * low, 100 * high, color=colours[method], alpha=0.12, lw=0)
+        ax.plot(xs + nudge, 100 * k / n, "o-", color=colours[method], label=method, lw=1.6, ms=4)
+        ax.fill_between(xs + nudge, 100 * low, 100 * high, color=colours[method], alpha=0.10,
+                        lw=0)  # fmt: skip
     meta = AXES[axis]
     if axis == "demos":
         ax.invert_xaxis()  # fewer demonstrations to the right: the perturbation grows
@@ -121,8 +125,9 @@ def plot_curves(rows: Sequence[dict], axis: str, skill: str, path: Path) -> None
     ax.set_ylim(-3, 103)
     ax.axhline(50, color="0.6", lw=0.8, ls=":")
     n_episodes = max((len(v) for levels in cells.values() for v in levels.values()), default=0)
-    ax.set_title(f"{skill}: success against {meta.title} ({n_episodes} episodes per point)")
-    ax.legend(fontsize=8, ncol=2, loc="lower left")
+    ax.set_title(f"{skill}: success against {meta.title} ({n_episodes} episodes per point; "
+                 "points nudged sideways per method)", fontsize=10)  # fmt: skip
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.grid(alpha=0.3)
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -219,8 +224,10 @@ def write_report(out: Path, protocol, rows: Sequence[dict], fits, sampler, *, co
     levels = "; ".join(f"{AXES[a].title}: {', '.join(AXES[a].label(v) for v in lv)}"
                        for a, lv in protocol.run_levels)  # fmt: skip
     ran = computed.get("ran", 0)
-    speed = (f"{ran} episodes were run in {computed.get('elapsed_seconds', elapsed):.0f} s on "
-             f"{executor}" if ran else "No episode was run by the last command")  # fmt: skip
+    by = (f" by `{computed['command']}` ({computed['date_utc']})" if computed.get("command")
+          else "")  # fmt: skip
+    speed = (f"{ran} episodes were run{by} in {computed.get('elapsed_seconds', elapsed):.0f} s "
+             f"on {executor}" if ran else "No episode was run by the last command")  # fmt: skip
     text = (
         f"# Generalisation: {protocol.skill}\n\n"
         f"Rebuilt by `{command}`. {speed}; {len(rows)} episodes in this report "
@@ -251,20 +258,21 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def headline(rows_by_skill: dict[str, list[dict]]) -> list[dict]:
-    """Per skill and axis the method whose curve has the largest area, with its interval, and
-    the runner-up's."""
+    """Per skill and axis the methods whose curve has the largest area (several when tied),
+    with its interval, and the best of the others."""
     table = []
     for skill, rows in rows_by_skill.items():
         for axis in AXES:
-            cells = curve_cells(rows, axis)
             if not any(r["axis"] == axis for r in rows):
                 continue
-            areas = sorted(((curve_area(per), m) for m, per in cells.items()),
+            areas = sorted(((curve_area(per), m) for m, per in curve_cells(rows, axis).items()),
                            key=lambda x: -x[0].value)  # fmt: skip
+            top = areas[0][0]
+            best = [m for a, m in areas if a.value == top.value]
+            rest = [(a, m) for a, m in areas if a.value < top.value]
             entry = {"skill": skill, "axis": AXES[axis].title,
-                     "holds up furthest (area, 95% CI)": f"{areas[0][1]} {areas[0][0].text()}"}
-            if len(areas) > 1:
-                entry["next"] = f"{areas[1][1]} {areas[1][0].text()}"
+                     "holds up furthest (area, 95% CI)": f"{', '.join(best)} {top.text()}",
+                     "next": f"{rest[0][1]} {rest[0][0].text()}" if rest else "-"}  # fmt: skip
             table.append(entry)
     return table
 
