@@ -36,8 +36,9 @@ REPRODUCED = {
 def _step_outputs() -> list[str]:
     """The folders and files each step of a full rebuild writes, as patterns."""
     outputs = [f"{folder}/*" for _, folder in benchmark.full_runs()]
-    outputs += ["reports/rail/README.md", "reports/lasa/*", "reports/bench/*",
-                "reports/quickstart.png"]  # fmt: skip
+    outputs += [f"{folder}/*" for _, folder in benchmark.generalise_runs()]
+    outputs += ["reports/rail/README.md", "reports/generalise/README.md", "reports/lasa/*",
+                "reports/bench/*", "reports/quickstart.png"]  # fmt: skip
     return outputs
 
 
@@ -61,7 +62,7 @@ def test_every_committed_report_is_made_by_a_step_and_says_what_is_reproduced():
 def test_every_step_gets_the_data_it_needs():
     commands = [command[3:] for _, command in rebuild.plan(_args())]
     for command in commands:
-        if command[0] == "experiments.rail" and command[1] != "summary":
+        if command[0] in ("experiments.rail", "experiments.generalise") and command[1] != "summary":
             assert command[command.index("--data-dir") + 1] == "/data/rail"
     assert ["experiments.bench", "sim", "--data-dir", "/data/rail"] in commands
     assert ["experiments.lasa", "mccb-check", "--mccb-dir", "/data/mccb"] in commands
