@@ -48,8 +48,9 @@ class Axis:
     scale: float
 
     def label(self, level: float) -> str:
-        """A level as the report writes it, e.g. ``10 cm``."""
-        return f"{level:g} {self.unit}"
+        """A level as the report writes it, e.g. ``10 cm``, ``1 demonstration``."""
+        unit = self.unit.removesuffix("s") if level == 1 and self.unit.endswith("s") else self.unit
+        return f"{level:g} {unit}"
 
 
 #: The axes, in report order.
@@ -57,7 +58,7 @@ AXES = {
     "start": Axis("start", "start tip moved", "cm", 0.01),
     "shift": Axis("shift", "object moved", "cm", 0.01),
     "yaw": Axis("yaw", "object turned", "deg", math.pi / 180),
-    "demos": Axis("demos", "training demonstrations", "demos", 1.0),
+    "demos": Axis("demos", "training demonstrations", "demonstrations", 1.0),
 }
 #: The axis of the unperturbed episodes every curve starts from (level 0; for ``demos``, the
 #: model of the whole group).

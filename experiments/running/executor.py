@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import logging
 import multiprocessing
 import multiprocessing.connection
@@ -161,7 +162,16 @@ def _start_worker(context, function: Callable) -> _Worker:
     process = context.Process(
         target=_worker_main, args=(function, child_end, os.getpid()), daemon=True
     )
-    process.start()
+    # A forked child must never collect the parent's garbage: a finaliser of an object the
+    # parent left behind (a Ray client's, after a Ray run in the same process) can wait on a
+    # lock held by a thread the child does not have, and the worker hangs (seen in the slow
+    # tests: a fit's worker stuck in a collection until its 600 s limit). Frozen objects are
+    # never collected in the child; the parent unfreezes at once.
+    gc.freeze()
+    try:
+        process.start()
+    finally:
+        gc.unfreeze()
     child_end.close()
     return _Worker(process, parent_end)
 

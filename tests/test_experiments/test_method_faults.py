@@ -256,3 +256,47 @@ def test_a_signal_during_the_fits_is_one_line_and_status_130(tmp_path):
     lines = [line for line in err.splitlines() if not line.startswith("fits:")]
     assert "Traceback" not in err and lines[-2].startswith("interrupted (SIGINT) while planning")
     assert lines[-1].strip().startswith("python -m experiments.rail")  # the command to start again
+
+
+def _collect_garbage(_: int) -> str:
+    import gc
+
+    gc.collect()  # a worker's own collection, as any allocation-heavy fit triggers
+    return "done"
+
+
+def test_a_worker_never_runs_the_finalisers_of_the_parents_garbage():
+    """The hang of the slow tests after a Ray run: a forked worker that collected the parent's
+    garbage ran a finaliser waiting on a lock of a parent thread it does not have."""
+    import gc
+    import threading
+
+    held, release = threading.Lock(), threading.Event()
+
+    def hold() -> None:
+        with held:
+            release.wait(30)
+
+    holder = threading.Thread(target=hold, daemon=True)
+    holder.start()
+    time.sleep(0.05)
+
+    class WaitsOnTheLock:
+        def __del__(self):
+            with held:
+                pass
+
+    gc.disable()
+    try:
+        garbage = WaitsOnTheLock()
+        garbage.cycle = garbage
+        del garbage  # now cyclic garbage, collected by the next collection
+        results, crashes = {}, {}
+        run_tasks(_collect_garbage, [0], 1, results.__setitem__, crashes.__setitem__, "gc",
+                  timeout=10)  # fmt: skip
+    finally:
+        release.set()
+        holder.join()
+        gc.enable()
+        gc.collect()
+    assert results == {0: "done"} and not crashes
