@@ -47,6 +47,12 @@ def methods_of(rows: Sequence[dict]) -> list[str]:
     return list(dict.fromkeys(r["method"] for r in rows))
 
 
+def _axis_heading(axis: str) -> str:
+    """``start tip moved (cm)``; the demonstrations axis' levels are counts."""
+    meta = AXES[axis]
+    return f"{meta.title} ({'number' if axis == 'demos' else meta.unit})"
+
+
 def curve_cells(rows: Sequence[dict], axis: str) -> dict[str, dict[float, list[bool]]]:
     """Per method, per level of ``axis`` the outcomes of its episodes; the unperturbed episodes
     are level 0 of every axis but ``demos`` (whose models learn from fewer demonstrations of
@@ -120,7 +126,7 @@ def plot_curves(rows: Sequence[dict], axis: str, skill: str, path: Path) -> None
     meta = AXES[axis]
     if axis == "demos":
         ax.invert_xaxis()  # fewer demonstrations to the right: the perturbation grows
-    ax.set_xlabel(f"{meta.title} ({meta.unit})")
+    ax.set_xlabel(_axis_heading(axis))
     ax.set_ylabel("success (%), 95% Wilson band")
     ax.set_ylim(-3, 103)
     ax.axhline(50, color="0.6", lw=0.8, ls=":")
@@ -156,7 +162,7 @@ def axis_section(rows: Sequence[dict], axis: str) -> str:
                                                          if r["method"] == m)]  # fmt: skip
         label = "none" if x == 0 else meta.label(x)
         failures.append(f"- {label}: " + ("; ".join(per_method) if per_method else "no failure"))
-    return (f"### {meta.title} ({meta.unit})\n\n![{axis}](curves_{axis}.png)\n\n"
+    return (f"### {_axis_heading(axis)}\n\n![{axis}](curves_{axis}.png)\n\n"
             f"{markdown_table(table)}\n\nFailures per level (reason, count; the three most "
             f"frequent per method):\n\n" + "\n".join(failures) + "\n")  # fmt: skip
 
