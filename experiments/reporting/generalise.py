@@ -27,7 +27,11 @@ import numpy as np  # noqa: E402
 from experiments.protocols.perturbation import AXES, NONE  # noqa: E402
 from experiments.reporting import statistics as st  # noqa: E402
 from experiments.reporting.figures import method_colours  # noqa: E402
-from experiments.reporting.rail import markdown_table  # noqa: E402
+from experiments.reporting.rail import (  # noqa: E402
+    comparisons_text,
+    markdown_table,
+    paired_comparisons,
+)
 from experiments.running.files import write_text_atomically  # noqa: E402
 
 #: The columns that identify an episode apart from its method: methods are paired on them.
@@ -81,16 +85,6 @@ def pooled_success(rows: Sequence[dict], strata_of=lambda r: (r["axis"], r["leve
     for r in rows:
         strata[r["method"]][strata_of(r)].append(_success(r))
     return {m: st.stratified_interval(list(s.values())) for m, s in strata.items()}
-
-
-def paired_outcomes(rows: Sequence[dict], a: str, b: str) -> tuple[list[bool], list[bool]]:
-    """The outcomes of methods ``a`` and ``b`` on the episodes both ran (paired by
-    :data:`EPISODE_COLUMNS`), in one order."""
-    by_method: dict[str, dict[tuple, bool]] = defaultdict(dict)
-    for r in rows:
-        by_method[r["method"]][tuple(r[c] for c in EPISODE_COLUMNS)] = _success(r)
-    shared = sorted(set(by_method[a]) & set(by_method[b]))
-    return [by_method[a][k] for k in shared], [by_method[b][k] for k in shared]
 
 
 def short_reason(reason: str) -> str:
@@ -168,30 +162,12 @@ def axis_section(rows: Sequence[dict], axis: str) -> str:
 
 
 def paired_section(rows: Sequence[dict]) -> str:
-    """Every method against the one with the most successes, on the episodes both ran."""
-    methods = methods_of(rows)
-    if len(methods) < 2:
-        return "One method: nothing to compare.\n"
-    totals = {m: sum(_success(r) for r in rows if r["method"] == m) for m in methods}
-    best = max(methods, key=lambda m: (totals[m], -methods.index(m)))
-    table, differ, same = [], [], []
-    for method in methods:
-        if method == best:
-            continue
-        c = st.paired_comparison(*paired_outcomes(rows, best, method))
-        table.append({"method": method, "successes (method vs reference)":
-                      f"{c.successes_b} vs {c.successes_a} of {c.n}",
-                      "only the reference": c.only_a, "only the method": c.only_b,
-                      "McNemar exact p": f"{c.p_value:.2g}"})  # fmt: skip
-        if c.differs:
-            differ.append(f"- {st.paired_sentence(best, method, c)}")
-        else:
-            same.append(f"{method} ({st.p_text(c.p_value)})")
-    cannot = (f"- Cannot be told apart from {best} at this n: {', '.join(same)}."
-              if same else f"- Every other method differs from {best} at p < {st.ALPHA}.")
-    return (f"Every method against the reference, {best} (the most successes), on the episodes "
-            f"both ran (every axis and level):\n\n{markdown_table(table)}\n\n"
-            + "\n".join([*differ, cannot]) + "\n")
+    """Every method against the one with the most successes, on the episodes both ran (paired
+    by :data:`EPISODE_COLUMNS`: every axis and level), as the RAIL reports compare them."""
+    groupings = paired_comparisons(list(rows), lambda r: tuple(r[c] for c in EPISODE_COLUMNS))
+    texts = [comparisons_text(g) for g in groupings] or ["No episodes."]
+    return ("Over every axis and level, the episodes paired by perturbation and demonstration."
+            "\n\n" + "\n\n".join(texts) + "\n")
 
 
 def sampler_text(sampler) -> str:

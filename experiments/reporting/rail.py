@@ -8,6 +8,7 @@ import inspect
 import json
 import textwrap
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -231,14 +232,17 @@ class GroupingComparisons:
     comparisons: tuple[tuple[str, PairedComparison], ...]
 
 
-def paired_comparisons(rows: list[dict]) -> list[GroupingComparisons]:
+def paired_comparisons(
+    rows: list[dict], episode_key: Callable[[dict], tuple] = _episode_key
+) -> list[GroupingComparisons]:
     """Per training grouping (report order), every method compared with the grouping's most
-    successful one on the same episodes (rows matched by :data:`EPISODE_KEY`), by McNemar's
-    exact test. ``rows`` are results.csv rows (or outcome rows) of one skill."""
+    successful one on the same episodes (rows matched by ``episode_key``, default
+    :data:`EPISODE_KEY`'s values), by McNemar's exact test. ``rows`` are results.csv rows (or
+    outcome rows) of one skill."""
     outcomes: dict[str, dict[str, dict[tuple[str, ...], bool]]] = defaultdict(dict)
     for row in rows:
         by_episode = outcomes[_row_group(row)].setdefault(row["method"], {})
-        by_episode[_episode_key(row)] = _is_true(row["success"])
+        by_episode[episode_key(row)] = _is_true(row["success"])
     result = []
     for group in sorted(outcomes, key=_group_rank):
         methods = outcomes[group]
@@ -264,7 +268,7 @@ def _alike_sentence(reference: str, alike: list[tuple[str, PairedComparison]]) -
     return f"{names} cannot be told apart from `{reference}` at {at} (McNemar exact p >= {ALPHA})."
 
 
-def _paired_text(grouping: GroupingComparisons) -> str:
+def comparisons_text(grouping: GroupingComparisons) -> str:
     """One grouping's comparisons: the table, a sentence per significant difference and one
     naming the methods that cannot be told apart from the reference."""
     reference = grouping.reference
@@ -299,7 +303,7 @@ def paired_text(rows: list[dict]) -> str:
     """The report's paired comparisons (:func:`paired_comparisons`), a part per grouping under
     its heading."""
     return "\n\n".join(
-        f"### {GROUP_HEADINGS.get(g.group, g.group)}\n\n{_paired_text(g)}"
+        f"### {GROUP_HEADINGS.get(g.group, g.group)}\n\n{comparisons_text(g)}"
         for g in paired_comparisons(rows)
     )
 
