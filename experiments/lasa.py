@@ -94,7 +94,8 @@ CHECK_COLUMNS = (
 def method_settings(name: str) -> dict:
     """What ``make_method(name)`` builds, for the report: the class, and for the classes that
     have them the ``weighting``/``coordinate_scale``/``weights`` settings."""
-    model = make_method(name, n_nodes=N_NODES)
+    tuned = make_method(name, n_nodes=N_NODES)
+    model = getattr(tuned, "estimator", tuned)  # a tuned method's class, with its grid below
     settings = {
         key: getattr(model, key)
         for key in ("weighting", "coordinate_scale", "weights")
@@ -102,6 +103,8 @@ def method_settings(name: str) -> dict:
     }
     details = ", ".join(f"{k}={v}" for k, v in settings.items())
     settings["description"] = type(model).__name__ + (f"({details})" if details else "")
+    if model is not tuned:
+        settings["description"] += ", " + repr(tuned).removeprefix("HeldOutTuned(").rstrip(")")
     return settings
 
 
@@ -217,13 +220,14 @@ def _run_experiment(args: argparse.Namespace, executor: Executor, run: Run,
 
 
 def mccb_variants(seed: int) -> dict[str, PathMethod]:
-    """Our MCCB as every experiment runs it (``ours``), and the same with its preprocessing
-    off (``ours/no-preprocessing``: no DTW alignment, no smoothing), since the reference
+    """Our MCCB in its authors' configuration (``ours``: ``mccb/default``, their 5 Gaussians;
+    the experiments' ``mccb`` tunes them), and the same with its preprocessing off
+    (``ours/no-preprocessing``: no DTW alignment, no smoothing), since the reference
     demonstrations are already aligned and smoothed and ``ours`` does both again."""
     from mcelmap.baselines.mccb import MCCB
 
     return {
-        "ours": make_method("mccb", n_nodes=N_NODES, seed=seed),
+        "ours": make_method("mccb/default", n_nodes=N_NODES, seed=seed),
         "ours/no-preprocessing": MCCB(
             n_nodes=N_NODES, time_alignment=False, smoothing_span=1, seed=seed
         ),

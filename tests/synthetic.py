@@ -24,8 +24,9 @@ def assert_holds(path: np.ndarray, constraints, tol: float = 1e-9) -> None:
         np.testing.assert_allclose(path[con.index, dims], con.point, rtol=0, atol=tol)
 
 
-def dmp_goal_tolerance(demos, relative: float = 1e-3) -> float:
+def dmp_goal_tolerance(demos, relative: float = 3e-3) -> float:
     """The DMP approaches its goal without reaching it: a fraction of the demonstrations' size
-    (at most 6e-4 on the 25 LASA shapes; about 2e-2 on the noisy random demonstrations)."""
+    (at most 6e-4 on the 25 LASA shapes with 50 weights; 2.6e-3 on NShape with the 20 the
+    tuner chooses there; about 2e-2 on the noisy random demonstrations)."""
     points = np.concatenate(demos)
     return relative * float(np.ptp(points, axis=0).max())

@@ -12,7 +12,10 @@ Measured in one run, on one core:
   M-step, SLSQP for alpha), once per shape, and the ratio of the medians; the largest
   difference between the two maps (relative to the demonstrations' extent) is reported too;
 * growth with N (demos), T (samples per demo) and M (nodes) for a fixed weighting, with the
-  slope of log(seconds) against log(N T) and log(M).
+  slope of log(seconds) against log(N T) and log(M);
+* the tuner's cost: each baseline tuned by :mod:`mcelmap.tuner` (its plain name) against the
+  same method untuned (``<name>/default``), one fit each on ``--tuner-shapes`` LASA shapes:
+  the median seconds of both, their ratio and the fits one tuning runs.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from experiments.bench.report import write_readme
 from experiments.running.files import write_text_atomically
 from experiments.running.provenance import provenance
 from mcelmap import MCElmap, reference
+from mcelmap.baselines import TUNED_METHODS, make_method
 from mcelmap.demonstrations import resample
 from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints
 
@@ -163,6 +167,40 @@ def bench_growth(weighting: str, repeats: int) -> dict:
     return rows
 
 
+#: The shapes the tuner's cost is measured on (a tuned MCCB fit takes seconds).
+TUNER_SHAPES = ("Angle", "NShape", "Sshape", "GShape", "Worm")
+
+
+def bench_tuners(shapes) -> dict:
+    """Per tuned baseline: median seconds of one tuned and one untuned fit over ``shapes``,
+    the ratio of the medians and the fits per tuning (the tuner's own count)."""
+    results = {}
+    for name in tqdm(TUNED_METHODS, desc="tuners", leave=False):
+        tuned, untuned, fits = [], [], []
+        for shape in shapes:
+            demos = load_shape(shape)
+            start = time.perf_counter()
+            model = make_method(name, n_nodes=N_NODES).fit(demos)
+            tuned.append(time.perf_counter() - start)
+            fits.append(model.tuning_.n_fits)
+            start = time.perf_counter()
+            make_method(f"{name}/default", n_nodes=N_NODES).fit(demos)
+            untuned.append(time.perf_counter() - start)
+        results[name] = {"tuned_seconds": summary(tuned), "untuned_seconds": summary(untuned),
+                         "ratio": float(np.median(tuned) / np.median(untuned)),
+                         "fits_per_tuning": int(np.median(fits))}  # fmt: skip
+    return results
+
+
+def print_tuners(tuners: dict) -> None:
+    print("\nThe tuner's cost: one fit on the LASA shapes (7 demos), seconds, median")
+    print(f"{'method':<18} {'tuned':>8} {'untuned':>8} {'ratio':>7} {'fits':>5}")
+    for name, entry in tuners.items():
+        print(f"{name:<18} {entry['tuned_seconds']['median']:8.3f}"
+              f" {entry['untuned_seconds']['median']:8.4f} {entry['ratio']:7.1f}"
+              f" {entry['fits_per_tuning']:5d}")  # fmt: skip
+
+
 def print_report(shapes_result: dict, growth: dict | None) -> None:
     print(
         f"\nfit(demos) then reproduce(pins) on the LASA shapes ({N_NODES} nodes, the EM's "
@@ -202,18 +240,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="runs per fast fit (min taken)")
     parser.add_argument("--no-dense", action="store_true", help="skip the dense reference")
     parser.add_argument("--no-growth", action="store_true", help="skip the N, T, M sweeps")
+    parser.add_argument("--tuner-shapes", default=",".join(TUNER_SHAPES),
+                        help="LASA shapes for the tuner's cost ('' to skip)")  # fmt: skip
     parser.add_argument("--out", type=Path, default=Path("reports/bench/fit.json"))
     args = parser.parse_args(argv)
     shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
     unknown = sorted(set(shapes) - set(PAPER_SHAPES))
+    tuner_shapes = [s.strip() for s in args.tuner_shapes.split(",") if s.strip()]
+    unknown += sorted(set(tuner_shapes) - set(PAPER_SHAPES))
     if unknown:
-        parser.error(f"--shapes: unknown LASA shapes {unknown}; choose from {PAPER_SHAPES}")
+        parser.error(f"--shapes/--tuner-shapes: unknown LASA shapes {unknown}; choose from "
+                     f"{PAPER_SHAPES}")  # fmt: skip
     if args.repeats < 1:
         parser.error("--repeats must be >= 1")
 
     shapes_result = bench_shapes(shapes, args.repeats, dense=not args.no_dense)
     growth = None if args.no_growth else bench_growth("uniform", args.repeats)
     print_report(shapes_result, growth)
+    tuners = bench_tuners(tuner_shapes) if tuner_shapes else None
+    if tuners:
+        print_tuners(tuners)
     report = {
         "machine": {
             "python": platform.python_version(),
@@ -228,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
         "shapes": shapes,
         "weightings": shapes_result,
         "growth": growth,
+        "tuner_shapes": tuner_shapes,
+        "tuners": tuners,
     }
     report["provenance"] = provenance("bench", ["fit", *(argv or [])])
     write_text_atomically(args.out, json.dumps(report, indent=2))

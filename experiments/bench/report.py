@@ -61,6 +61,18 @@ def _fit_section(report: dict) -> str:
         lines += ["", f"Growth of the `{growth['weighting']}` fit time (log-log slope against "
                   f"the number of demonstrations N, samples per demonstration T and nodes M): "
                   f"{slopes}."]  # fmt: skip
+    tuners = report.get("tuners")
+    if tuners:
+        shapes = ", ".join(report["tuner_shapes"])
+        lines += ["", "The tuner's cost per fit (`mcelmap.tuner`, each baseline under its plain "
+                  f"name against `<name>/default`, one fit on each of {shapes}, "
+                  "median seconds): a tuned fit runs its grid's fit settings once per fold "
+                  "(at most 4 folds), then the chosen one.", "",
+                  "| method | tuned (s) | untuned (s) | ratio | fits per tuning |",
+                  "|---|---|---|---|---|"]  # fmt: skip
+        lines += [f"| {name} | {e['tuned_seconds']['median']:.3f} | "
+                  f"{e['untuned_seconds']['median']:.4f} | {e['ratio']:.0f} | "
+                  f"{e['fits_per_tuning']} |" for name, e in tuners.items()]  # fmt: skip
     return "\n".join(lines)
 
 

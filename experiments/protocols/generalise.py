@@ -56,7 +56,7 @@ log = logging.getLogger(__name__)
 GROUPING = "start"
 #: The methods of the default suite: one of each family (the paper's faces of MC-Elmap and
 #: the per-node weightings run with ``--method``).
-DEFAULT_METHODS = "mc-elmap,cartesian,uniform,mccb,lte,dmp,promp"
+DEFAULT_METHODS = "mc-elmap,cartesian,uniform,mccb,lte,dmp,promp,promp/default"
 #: Episodes per level and method in the default suite: the four skills' suites (2912
 #: episodes) run within 20 minutes on 2 cores.
 EPISODES_PER_LEVEL = 8

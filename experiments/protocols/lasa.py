@@ -25,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from experiments.protocols.paths import path_problem
-from experiments.reporting.fit_summary import FIT_COLUMNS, fit_summary
+from experiments.reporting.fit_summary import FIT_COLUMNS, fit_summary, fitted_model
 from mcelmap import Constraint
 from mcelmap.baselines import PathMethod, make_method
 from mcelmap.lasa import load_shape, own_end_constraints, paper_constraints
@@ -116,8 +116,8 @@ def run_shape(shape: str, methods: tuple[str, ...], protocol: str = "paper") -> 
         row.update(scores)
         row["n_paths"] = len(paths)
         row.update(fit_summary(model))
-        row["n_iter"] = getattr(model, "n_iter_", "")
-        row["converged"] = getattr(model, "converged_", "")
+        row["n_iter"] = getattr(fitted_model(model), "n_iter_", "")
+        row["converged"] = getattr(fitted_model(model), "converged_", "")
         # The path itself, so the figures can be redrawn from the CSV alone.
         row["node_x"] = " ".join(f"{v:.6g}" for v in paths[0][:, 0])
         row["node_y"] = " ".join(f"{v:.6g}" for v in paths[0][:, 1])

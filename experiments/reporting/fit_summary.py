@@ -3,7 +3,9 @@
 An MC-Elmap fit has weights w, the searched alpha, the scaling factors beta, lambda and mu,
 the smoothing gains (chosen by ``weighting="validated"``) and, when validated, the held-out
 RMS distance of the choice and the node factors' exponent p (:mod:`mcelmap.node_weights`);
-a baseline has only those of them it defines (MCCB its weights).
+a baseline has only those of them it defines (MCCB its weights). A method tuned by
+:mod:`mcelmap.tuner` shows its chosen model's values, the setting the tuner chose
+(``tuned``) and that setting's held-out RMS distance.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ FIT_COLUMNS = (
     *(f"w_{c}" for c in COORDINATES),
     *(f"alpha_{c}" for c in COORDINATES),
     *(f"beta_{c}" for c in COORDINATES),
-    "stretch", "bend", "stretch_gain", "bend_gain", "validation_rms", "node_power",
+    "stretch", "bend", "stretch_gain", "bend_gain", "validation_rms", "node_power", "tuned",
 )  # fmt: skip
 _SCALARS = {
     "stretch": "stretch_",
@@ -28,8 +30,26 @@ _SCALARS = {
 }
 
 
+def fitted_model(model: object) -> object:
+    """The model that reproduces: a tuned method's chosen one, else ``model`` itself."""
+    return getattr(model, "best_estimator_", model)
+
+
+def tuned_text(model: object) -> str:
+    """``"n_components=8"``: the setting a tuned method's tuner chose; "" for others."""
+    params = getattr(model, "best_params_", None)
+    if params is None:
+        return ""
+    return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+                     for k, v in params.items()) or "not tuned"  # fmt: skip
+
+
 def fit_summary(model: object) -> dict[str, float | str]:
-    """:data:`FIT_COLUMNS` of a fitted method: numbers, or "" where it has no such value."""
+    """:data:`FIT_COLUMNS` of a fitted method: numbers (``tuned``: text), or "" where it has
+    no such value."""
+    tuned = tuned_text(model)
+    score = getattr(model, "validation_score_", None)
+    model = fitted_model(model)
     row: dict[str, float | str] = dict.fromkeys(FIT_COLUMNS, "")
     for prefix, attribute in (("w", "weights_"), ("alpha", "alphas_"), ("beta", "betas_")):
         values = getattr(model, attribute, None)
@@ -40,6 +60,9 @@ def fit_summary(model: object) -> dict[str, float | str]:
         value = getattr(model, attribute, None)
         if value is not None:
             row[column] = float(value)
+    if tuned:
+        row["tuned"] = tuned
+        row["validation_rms"] = float(score)
     return row
 
 

@@ -27,6 +27,7 @@ import numpy as np  # noqa: E402
 from experiments.protocols.perturbation import AXES, NONE  # noqa: E402
 from experiments.reporting import statistics as st  # noqa: E402
 from experiments.reporting.figures import method_colours  # noqa: E402
+from experiments.reporting.fit_summary import fitted_model  # noqa: E402
 from experiments.reporting.rail import (  # noqa: E402
     comparisons_text,
     markdown_table,
@@ -193,8 +194,9 @@ def fit_text(fits) -> str:
         entry = {"method": method, "fits": len(outcomes),
                  "median fit (s)": f"{np.nanmedian([x.seconds for x in outcomes]):.3f}",
                  "failed": sum(bool(x.fault) for x in outcomes)}  # fmt: skip
-        iterations = [x.model.n_iter_ for x in outcomes if hasattr(x.model, "n_iter_")]
-        converged = [bool(x.model.converged_) for x in outcomes if hasattr(x.model, "n_iter_")]
+        models = [fitted_model(x.model) for x in outcomes]
+        iterations = [m.n_iter_ for m in models if hasattr(m, "n_iter_")]
+        converged = [bool(m.converged_) for m in models if hasattr(m, "n_iter_")]
         entry["EM iterations (median, max)"] = (
             f"{np.median(iterations):g}, {max(iterations)}" if iterations else ""
         )

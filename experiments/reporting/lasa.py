@@ -10,6 +10,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections import Counter
 from pathlib import Path
 
 import matplotlib
@@ -530,6 +531,7 @@ def protocol_section(folder: Path, protocol: str) -> tuple[str, list[dict], dict
     shapes, methods = _in_order(rows, "shape"), _in_order(rows, "method")
     absolute, normalised = _mean_tables(rows, shapes, methods)
     hyperparameters = fitted_hyperparameters_table(rows, methods)
+    tuned = tuned_settings_table(rows, methods)
     failures = [r for r in rows if r["error"]]
     failure_text = (
         "\n".join(f"- {r['method']} on {r['shape']}: {r['error']}" for r in failures)
@@ -578,6 +580,16 @@ the shapes) and how many fits met its stopping rule; and NShape's weights
 
 {hyperparameters}
 
+### Tuned baselines
+
+The baselines run under their plain names are tuned at every fit by the held-out criterion
+that chooses mc-elmap's own parameters (`mcelmap.tuner`: leave one demonstration out, each
+held-out demonstration reproduced from its own ends and scored by its samples' distance to
+the reproduction, on the training demonstrations only); `<name>/default` is the same method
+untuned. The settings chosen, and on how many shapes:
+
+{tuned}
+
 ### Failures
 
 {failure_text}
@@ -589,6 +601,25 @@ the shapes) and how many fits met its stopping rule; and NShape's weights
     return text, rows, info
 
 
+NUMERIC_FIT_COLUMNS = tuple(c for c in FIT_COLUMNS if c != "tuned")
+
+
+def tuned_settings_table(rows, methods) -> str:
+    """Per tuned method: the settings its tuner chose, with on how many shapes each."""
+    table = []
+    for method in methods:
+        chosen = [r["tuned"] for r in rows if r["method"] == method and r.get("tuned")]
+        if not chosen:
+            continue
+        counts = sorted(Counter(chosen).items(), key=lambda kv: (-kv[1], kv[0]))
+        rms = [float(r["validation_rms"]) for r in rows
+               if r["method"] == method and r.get("validation_rms") not in ("", None)]  # fmt: skip
+        table.append([method, "; ".join(f"{s} ({n})" for s, n in counts),
+                      format_number(float(np.median(rms))) if rms else ""])  # fmt: skip
+    header = ["method", "chosen setting (shapes)", "held-out RMS (mm), median"]
+    return _table(header, table) if table else "No tuned method was run."
+
+
 def fitted_hyperparameters_table(rows, methods) -> str:
     """Per method with fitted hyperparameters: their medians over the shapes, NShape's w."""
     table = []
@@ -598,7 +629,7 @@ def fitted_hyperparameters_table(rows, methods) -> str:
             continue
         median = {
             column: float(np.median([float(r[column]) for r in fitted]))
-            for column in FIT_COLUMNS
+            for column in NUMERIC_FIT_COLUMNS
             if all(r.get(column) not in ("", None) for r in fitted)
         }
         nshape = next((r for r in fitted if r["shape"] == "NShape"), {})
@@ -610,7 +641,7 @@ def fitted_hyperparameters_table(rows, methods) -> str:
                 format_triple(median, "w"),
                 format_triple(median, "alpha"),
                 format_triple(median, "beta"),
-                *(format_number(median.get(k, "")) for k in FIT_COLUMNS[9:]),
+                *(format_number(median.get(k, "")) for k in NUMERIC_FIT_COLUMNS[9:]),
                 f"{np.median(iterations):g}, {max(iterations)}" if iterations else "",
                 f"{converged}/{len(fitted)}",
                 format_triple(nshape, "w"),

@@ -22,7 +22,12 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from envs import Skill, get_skill  # noqa: E402
 from experiments.protocols.rail import ALL_STARTS  # noqa: E402
 from experiments.protocols.rail import GROUPINGS as PROTOCOL_GROUPINGS  # noqa: E402
-from experiments.reporting.fit_summary import fit_summary, format_number, format_triple  # noqa: E402
+from experiments.reporting.fit_summary import (  # noqa: E402
+    fit_summary,
+    fitted_model,
+    format_number,
+    format_triple,
+)
 from experiments.reporting.statistics import (  # noqa: E402
     ALPHA,
     PairedComparison,
@@ -543,10 +548,14 @@ def method_rows(fits: dict) -> list[dict]:
         if spec in seen:
             continue
         seen.add(spec)
-        model = fit.model
+        model = getattr(fit.model, "estimator", fit.model)  # a tuned method: before tuning
+        grid = getattr(fit.model, "grid", None)
+        tuned = "" if grid is None else " tuned over " + ", ".join(
+            " = ".join(key) if isinstance(key, tuple) else key for key in grid
+        ) + " at every fit (chosen values: the fits table)"
         rows.append({
             "method": spec,
-            "class": type(model).__name__,
+            "class": type(model).__name__ + tuned,
             "params": json.dumps(fit.method.kwargs, sort_keys=True, default=repr),
             "constructor (non-default)": f"`{type(model).__name__}({_changed_parameters(model)})`",
         })  # fmt: skip
@@ -581,6 +590,7 @@ def _grouping_text(skill: Skill, groupings: tuple[str, ...]) -> str:
 def _em_text(model: object) -> str:
     """``"100 (not converged)"``: the EM iterations of a fit and whether it met its stopping
     rule; "" for a method without an EM."""
+    model = fitted_model(model)
     n_iter = getattr(model, "n_iter_", None)
     if n_iter is None:
         return ""
@@ -588,8 +598,8 @@ def _em_text(model: object) -> str:
 
 
 def fit_table_cells(summary: dict) -> dict[str, str]:
-    """A fit's hyperparameters as report cells: w, alpha, beta, lambda, mu, gains, RMS and
-    the node factors' exponent."""
+    """A fit's hyperparameters as report cells: w, alpha, beta, lambda, mu, gains, RMS, the
+    node factors' exponent and a tuned method's chosen setting."""
     return {
         "w (X, T, L)": format_triple(summary, "w"),
         "alpha": format_triple(summary, "alpha"),
@@ -601,6 +611,7 @@ def fit_table_cells(summary: dict) -> dict[str, str]:
         ),
         "held-out RMS (m)": format_number(summary["validation_rms"]),
         "node power p": format_number(summary.get("node_power", "")),
+        "tuned (held-out choice)": summary.get("tuned", ""),
     }
 
 

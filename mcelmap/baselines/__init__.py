@@ -24,9 +24,22 @@ Methods (:data:`METHODS`, in this order), the three faces of MC-Elmap first:
 
 ``beta-only`` and ``uniform`` also come as ``"<name>/per-node"`` (:data:`PER_NODE_METHODS`):
 the same weighting with ``coordinate_scale="per-node"``, the demonstrations' differential
-coordinates rescaled to the node spacing. :data:`ALL_METHODS` is :data:`METHODS` followed by
-those. Any other variant is a name with parameters, e.g. ``make_method("mc-elmap/paper-alpha",
-params={"coordinate_scale": "per-node"})``.
+coordinates rescaled to the node spacing.
+
+Tuned and untuned: the baselines of :data:`TUNED_METHODS` (the Cartesian and uniform maps,
+MCCB, LTE, DMP, ProMP) are tuned by default: at every fit :mod:`mcelmap.tuner` chooses the
+parameters of their grid (:func:`tuning_grid`, declared beside each method) by the held-out
+criterion that chooses mc-elmap's own, on the training demonstrations only, and the model is
+a :class:`~mcelmap.tuner.HeldOutTuned`. ``"<name>/default"`` (:data:`UNTUNED_METHODS`) is the
+same method with its class's defaults, untuned. A parameter given in ``params`` is fixed and
+leaves the grid (``make_method("dmp", params={"n_weights_per_dim": 20})`` searches the gains
+only). The faces of MC-Elmap are not searched here: ``mc-elmap`` tunes itself by the same
+criterion; ``mc-elmap/paper-alpha``, ``authors`` and ``beta-only`` are the paper's and the
+authors' own rules.
+
+:data:`ALL_METHODS` is :data:`METHODS`, then :data:`PER_NODE_METHODS`, then
+:data:`UNTUNED_METHODS`. Any other variant is a name with parameters, e.g.
+``make_method("mc-elmap/paper-alpha", params={"coordinate_scale": "per-node"})``.
 
 The baselines accept :class:`~mcelmap.Constraint` pins only (MCElmap also takes tolerance
 constraints) and raise :class:`~mcelmap.ConstraintError` naming the class of any other.
@@ -46,6 +59,8 @@ from mcelmap.constraints import Constraint
 from mcelmap.elastic_map import MCElmap
 from mcelmap.errors import ConfigurationError
 from mcelmap.parameters import declared_constraints, parameter_problem
+from mcelmap.tuner import Grid, HeldOutTuned, without
+from mcelmap.validation import DEFAULT_GAINS
 
 
 @runtime_checkable
@@ -94,7 +109,17 @@ PER_NODE_SUFFIX = "/per-node"
 PER_NODE_METHODS: tuple[str, ...] = tuple(
     f"{name}{PER_NODE_SUFFIX}" for name in ("beta-only", "uniform")
 )
-ALL_METHODS: tuple[str, ...] = (*METHODS, *PER_NODE_METHODS)
+
+#: The elastic maps' grid: the smoothing gains lambda_0 = mu_0, mc-elmap's own candidates.
+ELASTIC_MAP_GRID: Grid = {("stretch_gain", "bend_gain"): tuple((g, g) for g in DEFAULT_GAINS)}
+_TUNED_ELASTIC_MAPS = ("cartesian", "uniform", "uniform/per-node")
+TUNED_METHODS: tuple[str, ...] = tuple(
+    name for name in (*_TUNED_ELASTIC_MAPS, "mccb", "lte", "dmp", "promp")
+    if name in METHODS or name in PER_NODE_METHODS
+)
+UNTUNED_SUFFIX = "/default"
+UNTUNED_METHODS: tuple[str, ...] = tuple(f"{name}{UNTUNED_SUFFIX}" for name in TUNED_METHODS)
+ALL_METHODS: tuple[str, ...] = (*METHODS, *PER_NODE_METHODS, *UNTUNED_METHODS)
 
 
 #: A plug-in method's name: ``module.path:ClassName``.
@@ -132,7 +157,9 @@ def _plugin_class(name: str) -> type:
 
 
 def _method_class(name: str) -> tuple[type, dict]:
-    """The class :func:`make_method` builds for ``name`` and the name's preset arguments."""
+    """The class :func:`make_method` builds for ``name`` (for a tuned name, the class it
+    tunes) and the name's preset arguments."""
+    name = name.removesuffix(UNTUNED_SUFFIX) if name in UNTUNED_METHODS else name
     if is_plugin(name):
         return _plugin_class(name), {}
     if name in PER_NODE_METHODS:
@@ -160,6 +187,16 @@ def _method_class(name: str) -> tuple[type, dict]:
 def _elmap_preset(entry: object) -> dict:
     """An entry of the MC-Elmap name table as MCElmap arguments: a weighting, or a mapping."""
     return dict(entry) if isinstance(entry, Mapping) else {"weighting": entry}
+
+
+def tuning_grid(name: str) -> Grid | None:
+    """The grid the method ``name`` is tuned over at fit, or None for a method not tuned."""
+    _check_name(name)
+    if name not in TUNED_METHODS:
+        return None
+    if name in _TUNED_ELASTIC_MAPS:
+        return ELASTIC_MAP_GRID
+    return _method_class(name)[0]._tuning_grid
 
 
 def method_parameters(name: str) -> tuple[str, ...]:
@@ -216,12 +253,18 @@ def make_method(
     they override the name's preset (e.g. ``weighting`` of ``"cartesian"``), ``n_nodes`` and
     ``seed``.
 
+    A name of :data:`TUNED_METHODS` gives a :class:`~mcelmap.tuner.HeldOutTuned` of the class
+    over :func:`tuning_grid`, less the parameters ``params`` fixes.
+
     Parameter values are checked when the method is fitted (:func:`check_method_params` checks
     them at once). Raises :class:`ConfigurationError` for a name not in :data:`ALL_METHODS`
     (the message lists the valid names) or a key in ``params`` the class does not take (the
     message lists the ones it does).
     """
     cls, kwargs = _constructor_arguments(name, n_nodes, seed, params)
+    if name in TUNED_METHODS:
+        grid = without(tuning_grid(name), list(params or {}))
+        return HeldOutTuned(cls(**kwargs), grid) if grid else cls(**kwargs)
     if not is_plugin(name):
         return cls(**kwargs)
     try:
@@ -274,9 +317,12 @@ __all__ = [
     "METHODS",
     "MOVEMENT_PRIMITIVES_AVAILABLE",
     "PER_NODE_METHODS",
+    "TUNED_METHODS",
+    "UNTUNED_METHODS",
     "PathMethod",
     "check_method_params",
     "is_plugin",
     "make_method",
     "method_parameters",
+    "tuning_grid",
 ]

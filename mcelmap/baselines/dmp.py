@@ -72,6 +72,14 @@ class DMP:
         "alpha_y": [Interval(Real, 0, None, closed="neither")],
         "beta_y": [Interval(Real, 0, None, closed="neither")],
     }
+    #: Searched by :mod:`mcelmap.tuner` (the name ``"dmp"``): the basis, and the gains kept
+    #: critically damped (beta_y = alpha_y / 4) and no softer than the library's 25, which
+    #: leaves (1 + alpha_y / 2) exp(-alpha_y / 2) = 5e-5 of a moved goal unreached at the end
+    #: (alpha_y 10 would leave 4 %: the goal is the task, a press or a reach).
+    _tuning_grid = {
+        "n_weights_per_dim": (10, 20, 50),
+        ("alpha_y", "beta_y"): ((25.0, 6.25), (50.0, 12.5), (100.0, 25.0)),
+    }
 
     def __init__(
         self,

@@ -14,9 +14,15 @@ M = 100) and loses digits: with QR a single pin reproduces D translated to about
 
 Choices, documented:
 
-* LTE edits a single demonstration. With several, it takes the one nearest the mean:
-  all are resampled to ``n_nodes`` samples by normalised index and the one with the smallest
-  sum of squared distances to the sample-wise mean curve is kept (ties: lowest index).
+* LTE edits a single demonstration. With several, ``reference="nearest-mean"`` (the default)
+  takes the one nearest the mean: all are resampled to ``n_nodes`` samples by normalised
+  index and the one with the smallest sum of squared distances to the sample-wise mean curve
+  is kept (ties: lowest index). ``reference="nearest-start"`` edits, for each reproduction,
+  the demonstration whose first sample is nearest the pinned start (over the pinned
+  dimensions of node 0; without a start pin, the one nearest the mean): from a start the
+  demonstrations took, LTE then bends the path that began there, not one that began 20 cm
+  away. The tuner (:mod:`mcelmap.tuner`) chooses between the two; see
+  ``docs/baselines.md`` for LTE's anchor weights, which are infinite here.
 * The null space of L is the constant vector, so a dimension with no pinned coordinate has
   no unique solution; its solutions are D plus any constant and the one returned is D itself
   (zero translation) for that dimension.
@@ -39,7 +45,10 @@ from mcelmap.baselines._common import (
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
 from mcelmap.operators import laplacian_matrix
-from mcelmap.parameters import Interval, validate_parameters
+from mcelmap.parameters import Interval, Options, validate_parameters
+
+#: Which demonstration LTE edits (module doc).
+REFERENCES = ("nearest-mean", "nearest-start")
 
 
 class LTE:
@@ -49,19 +58,29 @@ class LTE:
     ----------
     n_nodes:
         M, the samples of the edited demonstration and the nodes of a reproduction (>= 3).
+    reference:
+        Which demonstration is edited: ``"nearest-mean"`` or ``"nearest-start"``.
 
     Attributes
     ----------
-    demo_ : (M, d) the chosen demonstration, resampled.
+    demo_ : (M, d) the demonstration nearest the mean, resampled.
+    demos_ : (N, M, d) every demonstration, resampled.
     demo_index_ : its index in the demonstrations given to :meth:`fit`.
     laplacian_ : (M, d) its Laplacian coordinates ``L demo_``.
     n_features_in_ : d.
     """
 
-    _parameter_constraints = {"n_nodes": [Interval(Integral, 3, None, closed="left")]}
+    _parameter_constraints = {
+        "n_nodes": [Interval(Integral, 3, None, closed="left")],
+        "reference": [Options(REFERENCES)],
+    }
+    #: Searched by :mod:`mcelmap.tuner` (the name ``"lte"``); read by :meth:`reproduce` only.
+    _tuning_grid = {"reference": REFERENCES}
+    _reproduce_parameters = ("reference",)
 
-    def __init__(self, n_nodes: int = 100) -> None:
+    def __init__(self, n_nodes: int = 100, reference: str = "nearest-mean") -> None:
         self.n_nodes = n_nodes
+        self.reference = reference
 
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> LTE:
         """Choose the demonstration nearest the mean of ``demos`` (list of (T_i, d) arrays)."""
@@ -70,6 +89,7 @@ class LTE:
         resampled = resampled_demonstrations(demos, self.n_nodes)
         self.demo_index_ = nearest_to_mean(resampled)
         self.demo_ = resampled[self.demo_index_]
+        self.demos_ = resampled
         operator = laplacian_matrix(self.n_nodes)
         self.laplacian_ = operator @ self.demo_
         self._operator = operator.toarray()  # (M, M) dense L
@@ -85,19 +105,29 @@ class LTE:
         """
         check_fitted(self, "demo_")
         cons = pin_constraints(constraints, self.n_nodes, self.n_features_in_, "LTE")
-        path = self.demo_.copy()
+        demo = self.edited_demonstration(cons.pinned[0], cons.values[0])
+        path = demo.copy()
         lap = self._operator
         for dim in range(self.n_features_in_):
             pinned = cons.pinned[:, dim]
             if not pinned.any():
                 continue
             free = ~pinned
-            shift = cons.values[pinned, dim] - self.demo_[pinned, dim]
+            shift = cons.values[pinned, dim] - demo[pinned, dim]
             path[pinned, dim] = cons.values[pinned, dim]
             if not free.any():
                 continue
             offset, *_ = sla.lstsq(
                 lap[:, free], -(lap[:, pinned] @ shift), lapack_driver="gelsy", check_finite=False
             )
-            path[free, dim] = self.demo_[free, dim] + offset
+            path[free, dim] = demo[free, dim] + offset
         return path
+
+    def edited_demonstration(self, start_pinned: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(M, d) the resampled demonstration a reproduction edits: ``demo_``, or with
+        ``reference="nearest-start"`` and a pin of node 0 (``start_pinned`` (d,) bool,
+        ``start`` (d,)) the one whose first sample is nearest it in the pinned dimensions."""
+        if self.reference != "nearest-start" or not start_pinned.any():
+            return self.demo_
+        gaps = ((self.demos_[:, 0, start_pinned] - start[start_pinned]) ** 2).sum(axis=1)
+        return self.demos_[int(np.argmin(gaps))]

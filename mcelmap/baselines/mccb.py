@@ -242,6 +242,9 @@ class MCCB:
         "seed": [Interval(Integral, 0, None, closed="left")],
         "meta_max_iter": [Interval(Integral, 1, None, closed="left")],
     }
+    #: Searched by :mod:`mcelmap.tuner` (the name ``"mccb"``): the Gaussians per space (the
+    #: authors' code fixes 5); the weights are MCCB's own meta-optimisation at every fit.
+    _tuning_grid = {"n_components": (3, 5, 8)}
 
     def __init__(
         self,

@@ -2,23 +2,38 @@
 
 Wraps :class:`movement_primitives.promp.ProMP` (Paraschos et al. 2013; the library learns the
 weight distribution from several demonstrations by EM) behind the baselines' interface.
-Documented choices:
+What ProMP's papers and the library do, what this class does, and where they differ, is in
+``docs/baselines.md``. Documented choices:
 
 * Trained on all demonstrations, each resampled to ``n_nodes`` samples by normalised index,
   over a duration of 1 (node k at time k / (n_nodes - 1)); the reproduction is the mean
   trajectory of the conditioned ProMP at the same ``n_nodes`` times.
+* ``time_alignment=True`` first warps every demonstration onto the time of the first by DTW
+  (:func:`mcelmap.baselines.alignment.align_to_reference`, as MCCB preprocesses): a ProMP is a
+  distribution over time-indexed trajectories, and of demonstrations that reach the same
+  place at different times its mean reaches it nowhere (the RAIL users press at different
+  times; the unaligned mean has no press in it). ProMP's papers time-normalise their
+  demonstrations to a common phase for the same reason.
 * ``n_weights_per_dim`` = 30 basis functions per dimension by default (the library's 10
   leave the mean of NShape's demonstrations about 300 times farther from their mean, in SSE).
-* Pins are conditioning on exact observations (zero observation noise) of the pinned
-  coordinates, all at once: with A the rows of the basis for the pinned coordinates,
-  ``mu_w' = mu_w + S A^T (A S A^T)^-1 (b - A mu_w)`` (eq. 5 of the ProMP paper). For pins of
-  whole nodes this equals the library's ``condition_position`` applied node after node (the
-  tests check it); it also allows pins of some dimensions. The basis matrix is read through
-  the library's public ``trajectory_from_weights``. ``A S A^T`` is solved by LU, not
-  Cholesky, because the library's learnt S need not be symmetric (with one demonstration
-  its asymmetry reached 1e-2 of its largest entry), followed by one step of iterative
-  refinement. Pinned coordinates then hold to round-off (at most 1e-14 mm on the 25 LASA
-  shapes with start, goal and via-point pins), not bit for bit.
+* Pins are conditioning on observations of the pinned coordinates, all at once: with A the
+  rows of the basis for the pinned coordinates,
+  ``mu_w' = mu_w + S' A^T (A S' A^T + sigma^2 I)^-1 (b - A mu_w)`` (eq. 5 of the ProMP paper),
+  where S' = S + ``prior`` (tr S / dK) I is the learnt weight covariance S with an isotropic
+  prior added and sigma^2 = ``observation_noise`` times the mean variance of the learnt
+  trajectory distribution (tr(Phi S Phi^T) / (n_nodes d)). With both 0 (the defaults) this is
+  exact conditioning, which for pins of whole nodes equals the library's
+  ``condition_position`` applied node after node (the tests check it, and with a prior and
+  noise too); it also allows pins of some dimensions. Why a prior: the S learnt from N
+  demonstrations has rank at most N - 1 in dK dimensions, and exact conditioning on it at a
+  start the demonstrations never took swings the whole path (measured on RAIL pressing, a
+  start 5 cm off: paths 2.1-2.9 times as long as the unmoved one, up to 7.1; a prior of 0.1
+  brings that to 1.04-1.16). With noise > 0 the pins are not held exactly.
+* The basis matrix is read through the library's public ``trajectory_from_weights``. The
+  system is solved by LU, not Cholesky, because the library's learnt S need not be symmetric
+  (with one demonstration its asymmetry reached 1e-2 of its largest entry), followed by one
+  step of iterative refinement. Pinned coordinates then hold to round-off (at most 1e-14 mm
+  on the 25 LASA shapes with start, goal and via-point pins), not bit for bit.
 """
 
 from __future__ import annotations
@@ -34,10 +49,11 @@ from mcelmap.baselines._common import (
     pin_constraints,
     resampled_demonstrations,
 )
+from mcelmap.baselines.alignment import align_to_reference
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
 from mcelmap.errors import DemonstrationError, SingularSystemError
-from mcelmap.parameters import Interval, validate_parameters
+from mcelmap.parameters import Boolean, Interval, validate_parameters
 
 
 class ProMP:
@@ -51,6 +67,14 @@ class ProMP:
         Radial basis functions per dimension (>= 2).
     n_iter, min_delta:
         The library's EM: iteration bound, and the change of the weight mean to stop at.
+    time_alignment:
+        Warp the demonstrations onto the first's time by DTW before learning.
+    prior:
+        Weight of the isotropic covariance prior added at conditioning, relative to the mean
+        learnt weight variance (>= 0; 0: the learnt covariance as it is).
+    observation_noise:
+        Variance of the pins' observations at conditioning, relative to the mean variance of
+        the learnt trajectories (>= 0; 0: exact pins).
 
     Attributes
     ----------
@@ -67,7 +91,19 @@ class ProMP:
         "n_weights_per_dim": [Interval(Integral, 2, None, closed="left")],
         "n_iter": [Interval(Integral, 1, None, closed="left")],
         "min_delta": [Interval(Real, 0, None, closed="neither")],
+        "time_alignment": [Boolean()],
+        "prior": [Interval(Real, 0, None, closed="left")],
+        "observation_noise": [Interval(Real, 0, None, closed="left")],
     }
+    #: Searched by :mod:`mcelmap.tuner` (the name ``"promp"``): the alignment, the basis and
+    #: the prior (read by :meth:`reproduce` only). Not the observation noise: with noise the
+    #: pins are not held, and every method of the benchmark holds its start (docs/baselines.md).
+    _tuning_grid = {
+        "time_alignment": (False, True),
+        "n_weights_per_dim": (10, 30),
+        "prior": (0.0, 0.01, 0.1, 1.0),
+    }
+    _reproduce_parameters = ("prior", "observation_noise")
 
     def __init__(
         self,
@@ -75,11 +111,17 @@ class ProMP:
         n_weights_per_dim: int = 30,
         n_iter: int = 1000,
         min_delta: float = 1e-5,
+        time_alignment: bool = False,
+        prior: float = 0.0,
+        observation_noise: float = 0.0,
     ) -> None:
         self.n_nodes = n_nodes
         self.n_weights_per_dim = n_weights_per_dim
         self.n_iter = n_iter
         self.min_delta = min_delta
+        self.time_alignment = time_alignment
+        self.prior = prior
+        self.observation_noise = observation_noise
 
     def fit(self, demos: Sequence[np.ndarray] | np.ndarray) -> ProMP:
         """Learn the weight distribution from ``demos`` (list of (T_i, d) arrays).
@@ -89,6 +131,8 @@ class ProMP:
         """
         validate_parameters(self)
         demos = validate_demonstrations(demos)
+        if self.time_alignment:
+            demos = [demos[0], *(align_to_reference(demos[0], q) for q in demos[1:])]
         resampled = resampled_demonstrations(demos, self.n_nodes)
         n_demos, _, n_dims = resampled.shape
         promp = _LibraryProMP(n_dims=n_dims, n_weights_per_dim=int(self.n_weights_per_dim))
@@ -137,17 +181,40 @@ class ProMP:
         pinned = cons.pinned.reshape(-1)
         mean = self.weight_mean_
         if pinned.any():
+            covariance = self.conditioning_covariance()
             rows = self.basis_[pinned]  # (P, d K)
-            gain = self.weight_cov_ @ rows.T  # (d K, P)
-            system = rows @ gain  # (P, P) A S A^T
+            gain = covariance @ rows.T  # (d K, P)
+            noise = self.noise_variance()
+            system = rows @ gain + noise * np.eye(len(rows))  # (P, P) A S' A^T + sigma^2 I
             target = cons.values.reshape(-1)[pinned]
             try:
-                # The update, then one step of iterative refinement with the same system.
+                # The update, then one step of iterative refinement of system x = b - A mu_w
+                # (its residual b - A mu_w' - sigma^2 x, x the solution so far).
+                solution = np.zeros(len(rows))
                 for _ in range(2):
-                    mean = mean + gain @ np.linalg.solve(system, target - rows @ mean)
+                    residual = target - rows @ mean - noise * solution
+                    step = np.linalg.solve(system, residual)
+                    mean = mean + gain @ step
+                    solution = solution + step
             except np.linalg.LinAlgError as exc:
                 raise SingularSystemError(
                     f"ProMP: conditioning on {int(pinned.sum())} pinned coordinates is "
                     f"degenerate for the learnt weight covariance: {exc}"
                 ) from exc
         return (self.basis_ @ mean).reshape(self.n_nodes, self.n_features_in_)
+
+    def conditioning_covariance(self) -> np.ndarray:
+        """(d K, d K) S' = S + prior (tr S / d K) I, the weight covariance conditioned on."""
+        check_fitted(self, "promp_")
+        cov = self.weight_cov_
+        if self.prior == 0:
+            return cov
+        return cov + float(self.prior) * np.trace(cov) / len(cov) * np.eye(len(cov))
+
+    def noise_variance(self) -> float:
+        """sigma^2 of the pins' observations: observation_noise x tr(Phi S Phi^T) / (M d)."""
+        check_fitted(self, "promp_")
+        if self.observation_noise == 0:
+            return 0.0
+        variance = np.einsum("ij,jk,ik->", self.basis_, self.weight_cov_, self.basis_)
+        return float(self.observation_noise) * float(variance) / len(self.basis_)

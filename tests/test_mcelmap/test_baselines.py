@@ -25,6 +25,7 @@ from mcelmap.baselines import (
     ALL_METHODS,
     METHODS,
     MOVEMENT_PRIMITIVES_AVAILABLE,
+    TUNED_METHODS,
     PathMethod,
     check_method_params,
     make_method,
@@ -62,6 +63,7 @@ def test_elmap_names_map_to_the_library_weightings():
     }
     for name, (weighting, scale) in expected.items():
         model = make_method(name)
+        model = getattr(model, "estimator", model)  # cartesian and uniform are tuned
         assert type(model) is MCElmap and model.weighting == weighting
         assert model.coordinate_scale == scale
 
@@ -181,30 +183,32 @@ def test_baselines_reject_bad_pins(name, fitted):
 
 def test_per_node_variants_are_mc_elmap_with_rescaled_coordinates():
     from mcelmap import MCElmap
-    from mcelmap.baselines import ALL_METHODS, PER_NODE_METHODS
+    from mcelmap.baselines import ALL_METHODS, PER_NODE_METHODS, UNTUNED_METHODS
 
-    assert ALL_METHODS[-len(PER_NODE_METHODS) :] == PER_NODE_METHODS
+    assert ALL_METHODS == (*METHODS, *PER_NODE_METHODS, *UNTUNED_METHODS)
     for name in PER_NODE_METHODS:
-        model = make_method(name, n_nodes=20)
+        model = make_method(f"{name}/default" if name in TUNED_METHODS else name, n_nodes=20)
         assert isinstance(model, MCElmap) and model.coordinate_scale == "per-node"
     assert make_method("beta-only/per-node").weighting == "beta-only"
 
 
 def test_seed_reaches_mccb_only():
-    assert make_method("mccb", seed=7).seed == 7
+    assert make_method("mccb", seed=7).estimator.seed == 7
     assert not hasattr(make_method("lte", seed=7), "seed")
 
 
 # ---------------------------------------------------------------------- make_method(params=...)
 def test_params_override_the_preset_the_node_count_and_the_seed():
-    model = make_method("cartesian", n_nodes=50, params={"weighting": "uniform", "n_nodes": 150})
+    model = make_method("cartesian/default", n_nodes=50,
+                        params={"weighting": "uniform", "n_nodes": 150})  # fmt: skip
     assert isinstance(model, MCElmap)
     assert (model.weighting, model.n_nodes) == ("uniform", 150)
-    per_node = make_method("uniform/per-node", params={"stretch_gain": 1})
+    # Both gains given: nothing is left to tune.
+    per_node = make_method("uniform/per-node", params={"stretch_gain": 1, "bend_gain": 1})
     assert (per_node.coordinate_scale, per_node.stretch_gain) == ("per-node", 1)
-    assert make_method("mccb", seed=3).seed == 3
+    assert make_method("mccb/default", seed=3).seed == 3
     assert make_method("mccb", seed=3, params={"seed": 5, "n_components": 2}).n_components == 2
-    assert make_method("mccb", seed=3, params={"seed": 5}).seed == 5
+    assert make_method("mccb", seed=3, params={"seed": 5}).estimator.seed == 5
 
 
 @pytest.mark.parametrize("name", ALL_METHODS)

@@ -26,12 +26,12 @@ needs_mp = pytest.mark.skipif(
 @pytest.mark.skipif("dmp" not in METHODS, reason="movement_primitives is not installed")
 def test_dmp_rejects_via_points(fitted, nshape):
     with pytest.raises(ConstraintError, match="first and last nodes only"):
-        fitted("dmp").reproduce([*paper_constraints(nshape), Constraint(50, [0.0, 0.0])])
+        fitted("dmp/default").reproduce([*paper_constraints(nshape), Constraint(50, [0.0, 0.0])])
 
 
 @needs_mp
 def test_dmp_partial_goal_keeps_the_demo_goal_elsewhere(fitted, nshape):
-    model = fitted("dmp")
+    model = fitted("dmp/default")
     path = model.reproduce([Constraint(0, [-30.0, -40.0]), Constraint(-1, [5.0], dims=(0,))])
     np.testing.assert_array_equal(path[0], [-30.0, -40.0])
     tol = dmp_goal_tolerance(nshape)

@@ -24,7 +24,7 @@ def test_lte_bad_configuration(nshape):
 
 
 def test_lte_single_pin_reproduces_the_demo_up_to_translation(fitted, nshape):
-    model = fitted("lte")
+    model = fitted("lte/default")
     point = np.array([3.0, -7.0])
     path = model.reproduce([Constraint(10, point)])
     offset = path - model.demo_
@@ -44,7 +44,7 @@ def test_lte_chooses_the_demo_nearest_the_mean():
 
 
 def test_lte_keeps_the_laplacian_where_it_can(fitted, nshape):
-    model = fitted("lte")
+    model = fitted("lte/default")
     path = model.reproduce(paper_constraints(nshape))
     lap = laplacian_matrix(N_NODES)
     # The optimality condition on the free nodes: (L^T (L y - L D))_free = 0.

@@ -40,7 +40,7 @@ def test_mccb_bad_configuration(kwargs, nshape):
 
 
 def test_mccb_weights_on_the_simplex_and_scales_normalised(fitted):
-    model = fitted("mccb")
+    model = fitted("mccb/default")
     assert model.weights_.shape == (3,) and (model.weights_ >= 0).all()
     assert model.weights_.sum() == pytest.approx(1.0, abs=1e-12)
     assert model.scales_.sum() == pytest.approx(1.0, abs=1e-12) and (model.scales_ > 0).all()
@@ -51,7 +51,7 @@ def test_mccb_weights_on_the_simplex_and_scales_normalised(fitted):
 
 
 def test_mccb_fitted_shapes(fitted, nshape):
-    model = fitted("mccb")
+    model = fitted("mccb/default")
     assert model.demos_.shape == (7, N_NODES, 2)
     for rows, mean, cov, factor in zip(
         (N_NODES, N_NODES - 1, N_NODES - 2),
@@ -78,7 +78,7 @@ def test_mccb_operators_follow_the_authors_code():
 
 
 def test_mccb_quadratic_form_is_the_weighted_cost(fitted):
-    model = fitted("mccb")
+    model = fitted("mccb/default")
     path = model.demos_[2] + np.random.default_rng(0).normal(0, 0.5, model.demos_[2].shape)
     hessian, gradient, constant = model.quadratic_form()
     x = path.reshape(-1)
@@ -87,7 +87,7 @@ def test_mccb_quadratic_form_is_the_weighted_cost(fitted):
 
 
 def test_mccb_qp_matches_an_independent_clarabel_solve(fitted, nshape):
-    model = fitted("mccb")
+    model = fitted("mccb/default")
     constraints = [
         *paper_constraints(nshape),
         Constraint(40, nshape[5][400]),

@@ -75,6 +75,7 @@ def test_straight_demonstrations_give_a_straight_map(weighting, case):
 
 
 @UNSETTLED_FITS
+@pytest.mark.filterwarnings("ignore::mcelmap.SingleDemonstrationWarning")  # one demo: untuned
 @pytest.mark.parametrize("case", STRAIGHT)
 @pytest.mark.parametrize("name", [name for name in METHODS if name in BASELINES])
 def test_baselines_on_straight_demonstrations_give_a_straight_path_or_say_why_not(name, case):
@@ -124,10 +125,10 @@ def test_huge_or_non_finite_coordinates_are_refused_and_the_largest_accepted_fit
         with pytest.raises(DemonstrationError, match=match):
             make_method(name, n_nodes=20).fit([demos[0], bad])
     largest = [demo * 1e98 for demo in demos]  # up to 1e98 * sin(3) > 1e97
-    if name == "promp":  # the library's EM fails from about 1e10 on, dividing by zero first
+    if name.startswith("promp"):  # the library's EM fails from about 1e10 on, dividing by 0
         with pytest.raises(DemonstrationError, match=r"movement_primitives' EM failed"):
             with np.errstate(divide="ignore", invalid="ignore"):
-                make_method(name, n_nodes=20).fit(largest)
+                make_method("promp/default", n_nodes=20).fit(largest)
         largest = [demo * 1e8 for demo in demos]
     ends = [Constraint(0, largest[0][0]), Constraint(-1, largest[0][-1])]
     with warnings.catch_warnings():
@@ -176,24 +177,31 @@ def _failed_refits():
     )
     yield (
         "mccb, scaling undefined after the GMMs",
-        make_method("mccb", n_nodes=20),
+        make_method("mccb/default", n_nodes=20),
         lambda model: model.fit(good),
         lambda model: model.fit(line),
+    )
+    yield (
+        "mccb tuned, no setting fits and its own fails",
+        make_method("mccb", n_nodes=20),
+        lambda model: model.fit(good),
+        lambda model: model.fit([*line, line[0] + 0.0]),
     )
     if "dmp" in METHODS:  # nothing after validation fails on its own: make the library fail
         yield (
             "dmp, library imitation fails",
-            make_method("dmp", n_nodes=20),
+            make_method("dmp/default", n_nodes=20),
             lambda model: model.fit(good),
             _fit_with_failing_imitation,
         )
     if "promp" in METHODS:
         yield (
             "promp, library EM fails",
-            make_method("promp", n_nodes=20),
+            make_method("promp/default", n_nodes=20),
             lambda model: model.fit(good),
             lambda model: model.fit([demo * 1e10 for demo in good]),
         )
+
 
 
 @UNSETTLED_FITS
@@ -261,7 +269,7 @@ def _bad_calls():
         return MCElmap(n_nodes=20, weighting="cartesian").fit(demos, list(constraints))
 
     def mccb():
-        return make_method("mccb", n_nodes=20).fit(demos)
+        return make_method("mccb/default", n_nodes=20).fit(demos)
 
     yield "dims=1", lambda: fit_with(Constraint(0, [0.0], dims=1)), ConstraintError
     yield "dims=(0.5,)", lambda: fit_with(Constraint(0, [0.0], dims=(0.5,))), ConstraintError
