@@ -1,4 +1,4 @@
-"""Fit the three faces of MC-Elmap and two fixed weightings to one LASA shape, plot them.
+"""Fit the three faces of MC-Elmap and two fixed weightings (tuned) to one LASA shape, plot them.
 
 ``python -m experiments.quickstart [--shape NShape] [--out reports/quickstart.png]``
 """
@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.cli import HelpFormatter
+from experiments.reporting.fit_summary import fitted_model
 from experiments.running.executor import single_blas_thread
 from mcelmap.baselines import make_method  # noqa: E402
 from mcelmap.lasa import PAPER_SHAPES, load_shape, paper_constraints  # noqa: E402
@@ -52,8 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         model = make_method(name, n_nodes=100).fit(demos)
         path = model.reproduce(constraints)
         distance = np.mean([frechet(path, d) for d in demos])
-        weights = " ".join(f"{w:6.3f}" for w in model.weights_)
-        print(f"{name:<21} {weights} {model.stretch_gain_:6.3g} {distance:12.2f}")
+        fitted = fitted_model(model)  # the tuned maps: the model of the gain chosen
+        weights = " ".join(f"{w:6.3f}" for w in fitted.weights_)
+        print(f"{name:<21} {weights} {fitted.stretch_gain_:6.3g} {distance:12.2f}")
         ax.plot(*path.T, lw=2, ls=style, label=f"{name} ({distance:.2f} mm)")
     ax.plot(*start, "ko", label="start (pinned)")
     ax.plot(*goal, "kx", label="goal (pinned)")

@@ -15,8 +15,9 @@ Only full runs write to ``reports/`` (:mod:`experiments.running.outputs`); this 
 that runs them all. Each step is resumable like the job it runs: a step interrupted or
 rerun skips what the same code already finished there (``--force`` reruns everything). A step
 that fails is reported and the others still run; Ctrl-C stops the whole rebuild (exit 130)
-after the running step keeps what it finished. Measured on 2 cores: the RAIL part 14
-minutes, the generalisation suites 9.5, LASA 2.5, the benchmarks 2.5 (28.5 in all).
+after the running step keeps what it finished. Measured on 2 cores: the RAIL part 27
+minutes, the generalisation suites 15.5, LASA 10, the benchmarks 3.5 (56 in all; the tuned
+baselines' fits doubled it).
 """
 
 from __future__ import annotations
