@@ -60,6 +60,7 @@ from experiments.protocols.lasa import (
     QUICK_SHAPES,
     run_shape,
 )
+from experiments.reporting.fit_summary import tuning_text
 from experiments.reporting.lasa import (
     MCCB_CHECK_DIR,
     SMOOTHNESS_DIR,
@@ -103,8 +104,8 @@ def method_settings(name: str) -> dict:
     }
     details = ", ".join(f"{k}={v}" for k, v in settings.items())
     settings["description"] = type(model).__name__ + (f"({details})" if details else "")
-    if model is not tuned:
-        settings["description"] += ", " + repr(tuned).removeprefix("HeldOutTuned(").rstrip(")")
+    if tuning_text(tuned):
+        settings["description"] += ", " + tuning_text(tuned)
     return settings
 
 

@@ -37,6 +37,7 @@ from mcelmap.errors import (
 from mcelmap.node_weights import DEFAULT_NODE_POWERS, agreement, node_factors
 from mcelmap.parameters import (
     Array,
+    Boolean,
     Interval,
     NonNegativeReals,
     Options,
@@ -53,7 +54,7 @@ from mcelmap.problem import (
     node_operators,
 )
 from mcelmap.tuning import scaling_factors, smoothing_coefficients, weights_from_alphas
-from mcelmap.validation import DEFAULT_GAINS, HeldOutProblems, validated_search
+from mcelmap.validation import DEFAULT_GAINS, HeldOutProblems, validated_gain, validated_search
 from mcelmap.weighting import NAMED, Weighting, resolve_weighting
 
 #: Named weightings, each resolved to its strategy of :mod:`mcelmap.weighting`: "validated"
@@ -127,7 +128,18 @@ class MCElmap:
         corners of the LASA shapes while removing the jitter of the demonstrations.
     gains:
         The candidate gains of ``"validated"`` (positive, at least one), searched on a
-        log scale between the smallest and the largest.
+        log scale between the smallest and the largest; with ``tune_gain``, the candidates
+        themselves.
+    tune_gain:
+        With a fixed weighting (``"cartesian"``, ``"uniform"`` or explicit weights): choose
+        lambda_0 = mu_0 from ``gains`` by the held-out criterion of :mod:`mcelmap.validation`
+        at these weights, as ``"validated"`` chooses its own (the settled clustering of a
+        Cartesian pilot map at ``stretch_gain``, ``bend_gain``; the map one solve on it; node
+        factors constant). This is how the benchmark tunes the Cartesian and uniform maps
+        (:mod:`mcelmap.baselines`), so they and ``"validated"`` differ only in the weights.
+        False (default): the gains are ``stretch_gain``, ``bend_gain`` and the map is
+        Algorithm 1's EM. Other weightings choose their weights per iteration and cannot
+        take it (:class:`~mcelmap.ConfigurationError`).
     node_powers:
         The candidate exponents p of ``"validated"``'s node factors (non-negative, at least
         one; :mod:`mcelmap.node_weights`): each node's data terms weighed by (mean spread /
@@ -193,6 +205,7 @@ class MCElmap:
         "stretch_gain": [Interval(Real, 0, None, closed="neither")],
         "bend_gain": [Interval(Real, 0, None, closed="neither")],
         "gains": [PositiveReals()],
+        "tune_gain": [Boolean()],
         "node_powers": [NonNegativeReals()],
         "smoothing_update": [Options(SMOOTHING_UPDATES)],
         "init": [Options(INITS), Array()],
@@ -212,6 +225,7 @@ class MCElmap:
         stretch_gain: float = 2.0,
         bend_gain: float = 2.0,
         gains: Sequence[float] = DEFAULT_GAINS,
+        tune_gain: bool = False,
         node_powers: Sequence[float] = DEFAULT_NODE_POWERS,
         smoothing_update: str = "initial",
         init: str | np.ndarray = "mean",
@@ -228,6 +242,7 @@ class MCElmap:
         self.stretch_gain = stretch_gain
         self.bend_gain = bend_gain
         self.gains = gains
+        self.tune_gain = tune_gain
         self.node_powers = node_powers
         self.smoothing_update = smoothing_update
         self.init = init
@@ -266,6 +281,11 @@ class MCElmap:
         """
         validate_parameters(self)
         weighting = resolve_weighting(self.weighting)
+        if self.tune_gain and weighting.fixed_weights is None:
+            raise ConfigurationError(
+                f"tune_gain=True needs fixed weights ('cartesian', 'uniform' or (w_X, w_T, "
+                f"w_L)), got weighting={self.weighting!r}; 'validated' chooses its gain itself"
+            )
         if weighting.is_authors_code:
             authors = AuthorsMCElmap(n_nodes=self.n_nodes)
             return self._take_authors_fit(authors.fit(demos, constraints))
@@ -279,7 +299,7 @@ class MCElmap:
             ends=np.stack([demo[[0, -1]] for demo in demos]),
             reference=initial,
         )
-        if weighting.fits_on_settled_clustering:
+        if weighting.fits_on_settled_clustering or self.tune_gain:
             result = self._fit_validated(inputs, cons, weighting)
         else:
             result = self._expectation_maximization(inputs, initial, cons, weighting)
@@ -363,8 +383,9 @@ class MCElmap:
         1. A Cartesian elastic map (gains ``stretch_gain``, ``bend_gain``) runs Algorithm 1
            from the initial guess: its settled clustering says which samples each node stands
            for.
-        2. Alpha and the gain are chosen on that clustering by the held-out criterion of
-           :mod:`mcelmap.validation`, whose held-out reproductions are solves on it.
+        2. Alpha and the gain (with ``tune_gain``, the gain alone at the fixed weights) are
+           chosen on that clustering by the held-out criterion of :mod:`mcelmap.validation`,
+           whose held-out reproductions are solves on it.
         3. The map is eq. (opt) solved once on it with the chosen weights, lambda and mu,
            as every reproduction is.
 
@@ -523,27 +544,35 @@ class MCElmap:
         map, the hyperparameters); eqs. (calc-lambda), (calc-mu) read the initial guess.
         Powers are tried in ascending order, so a tie goes to the smaller (constant weights
         first). Every option is scored alike: each held-out sample weighed by the
-        demonstrations' agreement at its node."""
+        demonstrations' agreement at its node. A fixed weighting (``tune_gain``) keeps its
+        weights and constant node factors and chooses the gain alone."""
         reference, ops, stats = inputs.reference, inputs.ops, settled.problem.stats
         kappa = agreement(stats.demo_counts, stats.demo_sums)
         node_squared_norms = np.bincount(
             settled.labels, (inputs.data.points**2).sum(axis=1), minlength=self.n_nodes
         )
+        fixed = weighting.fixed_weights
+        powers = [0.0] if fixed is not None else np.unique(np.asarray(self.node_powers, float))
         options = []
-        for power in np.unique(np.asarray(self.node_powers, dtype=np.float64)):
+        for power in powers:
             factors = node_factors(stats.demo_counts, stats.demo_sums, float(power))
             betas = scaling_factors(demonstration_residuals(ops, stats, settled.nodes, factors))
             problems = HeldOutProblems(
                 ops, stats, inputs.ends, node_squared_norms, reference, float(power), kappa
             )
             options.append((float(power), factors, betas, problems))
-        divisions, tol = self._alpha_search(weighting)
-        search = validated_search(
-            [(problems, betas) for _, _, betas, problems in options],
-            np.asarray(self.gains, dtype=np.float64), divisions, tol,
-        )  # fmt: skip
+        gains = np.asarray(self.gains, dtype=np.float64)
+        if fixed is not None:
+            search = validated_gain(options[0][3], fixed / fixed.sum(), gains)
+        else:
+            divisions, tol = self._alpha_search(weighting)
+            search = validated_search(
+                [(problems, betas) for _, _, betas, problems in options], gains, divisions, tol
+            )
         power, factors, betas, _ = options[search.choice]
-        weights = weights_from_alphas(search.alphas, betas)
+        weights = fixed / fixed.sum() if fixed is not None else weights_from_alphas(
+            search.alphas, betas
+        )
         terms = _SmoothingTerms(
             approximation_residuals(ops, stats, reference, factors),
             *smoothing_energies(reference),

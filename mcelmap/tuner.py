@@ -20,6 +20,13 @@ is scored with the same weights). It sees the training demonstrations only (task
 For MC-Elmap's batched form the node a sample is compared with is the one it is clustered to
 (the nearest of the settled map), which is the nearest node of a reproduction near that map.
 
+The elastic maps are not tuned here but in that batched form (``MCElmap(tune_gain=True)``):
+refitted by their EM at each candidate gain, as this module does, they are scored only at
+the samples' nearest nodes, so nodes that swing away between the samples cost nothing, and
+the search picked their smallest gain on 22 of 25 LASA shapes, whose maps zigzag (Fréchet
+4.80 mm against 3.20 untuned; on the pilot's settled clustering 3.49, see
+``docs/baselines.md``).
+
 Grids are declared beside each method, as the class attribute ``_tuning_grid`` (a mapping of
 a parameter name to its candidate values, or of a tuple of names to tuples of values that
 move together, e.g. ``("stretch_gain", "bend_gain")``; settings are the grid's product). A
@@ -42,6 +49,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from mcelmap.constraints import Constraint
 from mcelmap.demonstrations import validate_demonstrations
@@ -153,9 +161,7 @@ _CANDIDATE_FAILURES = (MCElmapError, np.linalg.LinAlgError, FloatingPointError)
 def _squared_distances(demo: np.ndarray, path: np.ndarray) -> np.ndarray:
     """(T,) squared distance of each sample of ``demo`` (T, d) to its nearest node of
     ``path`` (M, d)."""
-    cross = demo @ path.T  # (T, M)
-    squared = (demo**2).sum(axis=1)[:, None] - 2.0 * cross + (path**2).sum(axis=1)[None, :]
-    return np.maximum(squared.min(axis=1), 0.0)
+    return cdist(demo, path, "sqeuclidean").min(axis=1)
 
 
 #: At most this many folds: with more demonstrations, fold f holds out every demonstration
@@ -283,14 +289,19 @@ class HeldOutTuned:
 
     @property
     def n_nodes(self) -> int:
-        """The nodes of a reproduction: the estimator's."""
-        return self.estimator.n_nodes
+        """The nodes of a reproduction: the estimator's (100 for one that does not say)."""
+        return getattr(self.estimator, "n_nodes", 100)
+
+    @property
+    def grid_names(self) -> tuple[str, ...]:
+        """The grid's entries as names, ``"stretch_gain = bend_gain"`` for names set together."""
+        return tuple(" = ".join(k) if isinstance(k, tuple) else k for k in self.grid)
 
     def fit(self, demos: Sequence[np.ndarray]) -> HeldOutTuned:
         """Search the grid on ``demos`` (list of (T_i, d)), then fit the chosen setting."""
         validate_parameters(self.estimator)
         check_grid(type(self.estimator), self.grid)
-        result = tune(self.estimator, self.grid, demos, getattr(self.estimator, "n_nodes", 100))
+        result = tune(self.estimator, self.grid, demos, self.n_nodes)
         model = _with(self.estimator, result.params).fit(demos)
         self.tuning_ = result
         self.best_params_ = dict(result.params)
@@ -305,5 +316,4 @@ class HeldOutTuned:
         return self.best_estimator_.reproduce(constraints)
 
     def __repr__(self) -> str:
-        names = ", ".join(" = ".join(k) if isinstance(k, tuple) else k for k in self.grid)
-        return f"HeldOutTuned({type(self.estimator).__name__}, over {names})"
+        return f"HeldOutTuned({type(self.estimator).__name__}, over {', '.join(self.grid_names)})"

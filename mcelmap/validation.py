@@ -50,6 +50,10 @@ gain 2, whose mean Fréchet / SSE / angular distance are 3.22 / 1184 / 0.185 and
 * tuned inside the EM instead of on a settled clustering: at the initial guess's clustering
   LASA SSE was 30% higher; re-chosen at every iteration the clustering never settled.
 
+A fixed weighting with ``tune_gain=True`` (the benchmark's Cartesian and uniform maps) keeps
+its weights and constant node factors and searches the gain alone, on the grid
+(:func:`validated_gain`).
+
 With a single demonstration nothing can be left out: it is scored against its own
 reproduction (in-sample), and :class:`SingleDemonstrationWarning` says so.
 """
@@ -79,10 +83,10 @@ class SingleDemonstrationWarning(UserWarning):
 
 @dataclass(frozen=True)
 class ValidationResult:
-    """The chosen option, alpha (3,) and gain, the score sqrt(C) (data units) and the work
-    done."""
+    """The chosen option, alpha (3,) (None for fixed weights) and gain, the score sqrt(C)
+    (data units) and the work done."""
 
-    alphas: np.ndarray
+    alphas: np.ndarray | None
     gain: float
     score: float
     n_candidates: int
@@ -235,6 +239,38 @@ class HeldOutProblems:
         return np.where(np.isfinite(total), np.maximum(total, 0.0), np.inf) / self.n_samples
 
 
+def validated_gain(
+    problems: HeldOutProblems, weights: np.ndarray, gains: np.ndarray
+) -> ValidationResult:
+    """Minimise C over ``gains`` at fixed normalised ``weights`` (3,): the gain-only search
+    of a fixed weighting (``MCElmap(tune_gain=True)``), every candidate in one batch, ties
+    to the first. Unlike :func:`validated_search` it stays on the grid: the elastic maps'
+    tuning scores the same candidates as the other baselines' grids (:mod:`mcelmap.tuner`)."""
+    gains = np.asarray(gains, dtype=np.float64)
+    values = problems.score(np.tile(np.asarray(weights, dtype=np.float64), (gains.size, 1)), gains)
+    best = int(np.argmin(values))
+    if not problems.held_out:
+        _warn_in_sample("tune_gain=True")
+    return ValidationResult(
+        alphas=None,
+        gain=float(gains[best]),
+        score=float(np.sqrt(values[best])),
+        n_candidates=int(gains.size),
+        held_out=problems.held_out,
+        choice=0,
+    )
+
+
+def _warn_in_sample(what: str) -> None:
+    warnings.warn(
+        f"{what} got one demonstration: nothing to leave out, so it was "
+        "scored against its own reproduction, which favours the least smoothing; give two "
+        "or more demonstrations, or fixed weights and gains",
+        SingleDemonstrationWarning,
+        stacklevel=6,  # the caller of MCElmap.fit
+    )
+
+
 def validated_search(
     candidates: Sequence[tuple[HeldOutProblems, np.ndarray]],
     gains: np.ndarray,
@@ -296,13 +332,7 @@ def validated_search(
             step, log_step = step / 2, log_step / 2
     held_out = candidates[choice][0].held_out
     if not held_out:
-        warnings.warn(
-            "weighting='validated' got one demonstration: nothing to leave out, so it was "
-            "scored against its own reproduction, which favours the least smoothing; give two "
-            "or more demonstrations, or fixed weights and gains",
-            SingleDemonstrationWarning,
-            stacklevel=4,
-        )
+        _warn_in_sample("weighting='validated'")
     return ValidationResult(
         alphas=point,
         gain=gain,

@@ -173,7 +173,8 @@ TUNER_SHAPES = ("Angle", "NShape", "Sshape", "GShape", "Worm")
 
 def bench_tuners(shapes) -> dict:
     """Per tuned baseline: median seconds of one tuned and one untuned fit over ``shapes``,
-    the ratio of the medians and the fits per tuning (the tuner's own count)."""
+    the ratio of the medians and the fits per tuning (the tuner's own count; 1 for an
+    elastic map, whose candidates are scored on one pilot fit)."""
     results = {}
     for name in tqdm(TUNED_METHODS, desc="tuners", leave=False):
         tuned, untuned, fits = [], [], []
@@ -182,7 +183,8 @@ def bench_tuners(shapes) -> dict:
             start = time.perf_counter()
             model = make_method(name, n_nodes=N_NODES).fit(demos)
             tuned.append(time.perf_counter() - start)
-            fits.append(model.tuning_.n_fits)
+            # A map with tune_gain fits once (its pilot); its folds are batched solves.
+            fits.append(model.tuning_.n_fits if hasattr(model, "tuning_") else 1)
             start = time.perf_counter()
             make_method(f"{name}/default", n_nodes=N_NODES).fit(demos)
             untuned.append(time.perf_counter() - start)

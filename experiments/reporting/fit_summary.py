@@ -5,7 +5,8 @@ the smoothing gains (chosen by ``weighting="validated"``) and, when validated, t
 RMS distance of the choice and the node factors' exponent p (:mod:`mcelmap.node_weights`);
 a baseline has only those of them it defines (MCCB its weights). A method tuned by
 :mod:`mcelmap.tuner` shows its chosen model's values, the setting the tuner chose
-(``tuned``) and that setting's held-out RMS distance.
+(``tuned``) and that setting's held-out RMS distance; an elastic map with ``tune_gain`` its
+chosen gains the same way.
 """
 
 from __future__ import annotations
@@ -35,9 +36,21 @@ def fitted_model(model: object) -> object:
     return getattr(model, "best_estimator_", model)
 
 
+def tuning_text(model: object) -> str:
+    """How a method (fitted or not) is tuned at every fit, e.g. ``"tuned over n_components"``;
+    "" for one that is not."""
+    if getattr(model, "tune_gain", False):
+        return "tuned over stretch_gain = bend_gain (MC-Elmap's batched held-out criterion)"
+    names = getattr(model, "grid_names", None)
+    return "" if names is None else "tuned over " + ", ".join(names)
+
+
 def tuned_text(model: object) -> str:
-    """``"n_components=8"``: the setting a tuned method's tuner chose; "" for others."""
-    params = getattr(model, "best_params_", None)
+    """``"n_components=8"``: the setting a tuned method's tuning chose; "" for others."""
+    if getattr(model, "tune_gain", False):
+        params = {"stretch_gain": model.stretch_gain_, "bend_gain": model.bend_gain_}
+    else:
+        params = getattr(model, "best_params_", None)
     if params is None:
         return ""
     return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"

@@ -27,6 +27,7 @@ from experiments.reporting.fit_summary import (  # noqa: E402
     fitted_model,
     format_number,
     format_triple,
+    tuning_text,
 )
 from experiments.reporting.statistics import (  # noqa: E402
     ALPHA,
@@ -549,10 +550,8 @@ def method_rows(fits: dict) -> list[dict]:
             continue
         seen.add(spec)
         model = getattr(fit.model, "estimator", fit.model)  # a tuned method: before tuning
-        grid = getattr(fit.model, "grid", None)
-        tuned = "" if grid is None else " tuned over " + ", ".join(
-            " = ".join(key) if isinstance(key, tuple) else key for key in grid
-        ) + " at every fit (chosen values: the fits table)"
+        tuning = tuning_text(fit.model)
+        tuned = f" {tuning} at every fit (chosen values: the fits table)" if tuning else ""
         rows.append({
             "method": spec,
             "class": type(model).__name__ + tuned,

@@ -27,15 +27,21 @@ the same weighting with ``coordinate_scale="per-node"``, the demonstrations' dif
 coordinates rescaled to the node spacing.
 
 Tuned and untuned: the baselines of :data:`TUNED_METHODS` (the Cartesian and uniform maps,
-MCCB, LTE, DMP, ProMP) are tuned by default: at every fit :mod:`mcelmap.tuner` chooses the
-parameters of their grid (:func:`tuning_grid`, declared beside each method) by the held-out
-criterion that chooses mc-elmap's own, on the training demonstrations only, and the model is
-a :class:`~mcelmap.tuner.HeldOutTuned`. ``"<name>/default"`` (:data:`UNTUNED_METHODS`) is the
-same method with its class's defaults, untuned. A parameter given in ``params`` is fixed and
-leaves the grid (``make_method("dmp", params={"n_weights_per_dim": 20})`` searches the gains
-only). The faces of MC-Elmap are not searched here: ``mc-elmap`` tunes itself by the same
-criterion; ``mc-elmap/paper-alpha``, ``authors`` and ``beta-only`` are the paper's and the
-authors' own rules.
+MCCB, LTE, DMP, ProMP) are tuned by default: at every fit the parameters of their grid
+(:func:`tuning_grid`, declared beside each method) are chosen by the held-out criterion that
+chooses mc-elmap's own, on the training demonstrations only. MCCB, LTE, DMP and ProMP are a
+:class:`~mcelmap.tuner.HeldOutTuned` (the criterion through their ``fit`` and
+``reproduce``). The elastic maps are an :class:`~mcelmap.MCElmap` with ``tune_gain=True``:
+their gain scored in the criterion's batched form on a settled clustering, exactly as
+mc-elmap chooses its own, so the maps and mc-elmap differ only in the weights (why not
+through :class:`~mcelmap.tuner.HeldOutTuned`: its refitted maps at the chosen gains zigzag,
+``docs/baselines.md`` gives the measurements). ``"<name>/default"`` (:data:`UNTUNED_METHODS`)
+is the same method with its class's defaults, untuned. A parameter given in ``params`` is
+fixed and leaves the grid (``make_method("dmp", params={"n_weights_per_dim": 20})`` searches
+the gains only; a map given ``stretch_gain`` or ``bend_gain`` is not tuned). The faces of
+MC-Elmap are not searched here: ``mc-elmap`` tunes itself by the same criterion;
+``mc-elmap/paper-alpha``, ``authors`` and ``beta-only`` are the paper's and the authors' own
+rules.
 
 :data:`ALL_METHODS` is :data:`METHODS`, then :data:`PER_NODE_METHODS`, then
 :data:`UNTUNED_METHODS`. Any other variant is a name with parameters, e.g.
@@ -110,7 +116,8 @@ PER_NODE_METHODS: tuple[str, ...] = tuple(
     f"{name}{PER_NODE_SUFFIX}" for name in ("beta-only", "uniform")
 )
 
-#: The elastic maps' grid: the smoothing gains lambda_0 = mu_0, mc-elmap's own candidates.
+#: The elastic maps' grid: the smoothing gains lambda_0 = mu_0, mc-elmap's own candidates
+#: (``MCElmap.gains``), scored by ``MCElmap(tune_gain=True)``.
 ELASTIC_MAP_GRID: Grid = {("stretch_gain", "bend_gain"): tuple((g, g) for g in DEFAULT_GAINS)}
 _TUNED_ELASTIC_MAPS = ("cartesian", "uniform", "uniform/per-node")
 TUNED_METHODS: tuple[str, ...] = tuple(
@@ -239,7 +246,11 @@ def _constructor_arguments(
             f"allowed: {', '.join(allowed)}"
         )
     defaults = {k: v for k, v in (("n_nodes", n_nodes), ("seed", seed)) if k in allowed}
-    return cls, {**defaults, **preset, **params}
+    arguments = {**defaults, **preset, **params}
+    if name in _TUNED_ELASTIC_MAPS and "tune_gain" not in params:
+        # A gain given is fixed, as a parameter given leaves a baseline's grid.
+        arguments["tune_gain"] = not {"stretch_gain", "bend_gain"} & set(params)
+    return cls, arguments
 
 
 def make_method(
@@ -254,7 +265,8 @@ def make_method(
     ``seed``.
 
     A name of :data:`TUNED_METHODS` gives a :class:`~mcelmap.tuner.HeldOutTuned` of the class
-    over :func:`tuning_grid`, less the parameters ``params`` fixes.
+    over :func:`tuning_grid`, less the parameters ``params`` fixes (an elastic map: an
+    :class:`~mcelmap.MCElmap` with ``tune_gain=True``, see the module doc).
 
     Parameter values are checked when the method is fitted (:func:`check_method_params` checks
     them at once). Raises :class:`ConfigurationError` for a name not in :data:`ALL_METHODS`
@@ -262,7 +274,7 @@ def make_method(
     message lists the ones it does).
     """
     cls, kwargs = _constructor_arguments(name, n_nodes, seed, params)
-    if name in TUNED_METHODS:
+    if name in TUNED_METHODS and name not in _TUNED_ELASTIC_MAPS:
         grid = without(tuning_grid(name), list(params or {}))
         return HeldOutTuned(cls(**kwargs), grid) if grid else cls(**kwargs)
     if not is_plugin(name):

@@ -118,7 +118,11 @@ def test_an_address_that_is_not_ray_is_given_up_on_within_connect_timeout(tmp_pa
         err = _one_line_error(capsys, [str(path), "--executor", "ray", "--address",
                                        f"127.0.0.1:{port}", "--connect-timeout", "5"])  # fmt: skip
         assert time.perf_counter() - started < 30
-    assert f"127.0.0.1:{port}" in err and "within 5 s" in err
+    # Ray before 2.61 retries such a head until the probe is killed at the limit; 2.61 fails
+    # at once on its token handshake: either way one line naming the address.
+    assert f"no Ray cluster answered at 127.0.0.1:{port} within 5 s" in err or (
+        f"no Ray cluster at 127.0.0.1:{port}: ray.exceptions." in err
+    )
 
 
 @needs_data

@@ -251,5 +251,10 @@ def test_good_values_pass_the_check_and_come_back_as_the_constructor_arguments()
     kwargs = check_method_params("mc-elmap", {"weighting": (1, 0, 0), "n_nodes": 150})
     assert kwargs == {"n_nodes": 150, "weighting": (1, 0, 0)}
     assert check_method_params("lte", {"n_nodes": 30}) == {"n_nodes": 30}
-    assert check_method_params("cartesian", n_nodes=40) == {"n_nodes": 40, "weighting": "cartesian"}
+    assert check_method_params("cartesian", n_nodes=40) == {
+        "n_nodes": 40, "weighting": "cartesian", "tune_gain": True
+    }
+    assert check_method_params("cartesian/default", n_nodes=40) == {
+        "n_nodes": 40, "weighting": "cartesian"
+    }
     assert check_method_params("mccb", seed=3) == {"n_nodes": 100, "seed": 3}

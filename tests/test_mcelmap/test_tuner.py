@@ -8,7 +8,7 @@ from numbers import Real
 import numpy as np
 import pytest
 
-from mcelmap import Constraint
+from mcelmap import Constraint, MCElmap
 from mcelmap.baselines import (
     ALL_METHODS,
     TUNED_METHODS,
@@ -19,6 +19,7 @@ from mcelmap.baselines import (
 )
 from mcelmap.demonstrations import resample
 from mcelmap.errors import ConfigurationError, NotFittedError
+from mcelmap.metrics import jerk
 from mcelmap.parameters import Interval
 from mcelmap.tuner import (
     HeldOutTuned,
@@ -150,8 +151,12 @@ def test_every_baseline_grid_is_valid_and_the_plain_name_is_tuned(name):
     check_grid(cls, grid)
     assert len(grid_settings(grid)) >= 2
     tuned = make_method(name)
-    assert isinstance(tuned, HeldOutTuned) and type(tuned.estimator) is cls
-    assert not isinstance(make_method(f"{name}/default"), HeldOutTuned)
+    if cls is MCElmap:  # the maps tune their gain in MC-Elmap's batched form
+        assert type(tuned) is MCElmap and tuned.tune_gain
+        assert [(g, g) for g in tuned.gains] == list(grid[("stretch_gain", "bend_gain")])
+        assert not make_method(f"{name}/default").tune_gain
+    else:
+        assert isinstance(tuned, HeldOutTuned) and type(tuned.estimator) is cls
     assert tuning_grid(f"{name}/default") is None
     assert f"{name}/default" in ALL_METHODS
 
@@ -159,6 +164,8 @@ def test_every_baseline_grid_is_valid_and_the_plain_name_is_tuned(name):
 def test_a_parameter_given_leaves_the_grid():
     model = make_method("mccb", params={"n_components": 4})
     assert not isinstance(model, HeldOutTuned) and model.n_components == 4
+    assert not make_method("cartesian", params={"stretch_gain": 0.1}).tune_gain
+    assert make_method("cartesian", params={"gains": (0.1, 1.0)}).tune_gain
     dmp = make_method("dmp", params={"n_weights_per_dim": 20})
     assert list(dmp.grid) == [("alpha_y", "beta_y")]
     assert check_method_params("promp/default", {"prior": 0.1})["prior"] == 0.1
@@ -171,17 +178,30 @@ def test_untuned_names_are_the_tuned_names_with_default():
 
 
 def test_a_tuned_method_reproduces_with_its_chosen_model(arcs):
-    model = make_method("cartesian", n_nodes=N_NODES).fit(arcs)
+    model = make_method("lte", n_nodes=N_NODES).fit(arcs)
     pins = [Constraint(0, [0.0, 0.0]), Constraint(-1, [1.0, 0.0])]
     np.testing.assert_array_equal(model.reproduce(pins), model.best_estimator_.reproduce(pins))
-    assert set(model.best_params_) == {"stretch_gain", "bend_gain"}
-    assert model.best_params_["stretch_gain"] == model.best_params_["bend_gain"]
+    assert set(model.best_params_) == {"reference"}
     assert np.isfinite(model.validation_score_)
+    assert model.grid_names == ("reference",)
     with pytest.raises(NotFittedError):
-        make_method("cartesian").reproduce(pins)
+        make_method("lte").reproduce(pins)
 
 
 def test_candidate_warnings_stay_inside_the_tuner(arcs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        make_method("uniform", n_nodes=N_NODES).fit(arcs)
+        make_method("mccb", n_nodes=N_NODES).fit(arcs)
+
+
+def test_refitted_maps_at_the_held_out_gain_zigzag_where_the_batched_choice_does_not(lasa):
+    # Why the elastic maps tune their gain in MC-Elmap's batched form (tune_gain) and not
+    # through HeldOutTuned: refitted by their EM, the held-out score reads each held-out
+    # sample at its nearest node only, so a map that swings away between samples costs
+    # nothing; it takes the grid's smallest gain and the map zigzags.
+    demos = lasa("NShape")
+    refitted = HeldOutTuned(make_method("cartesian/default"), tuning_grid("cartesian")).fit(demos)
+    batched = make_method("cartesian").fit(demos)
+    pins = [Constraint(0, demos[0][0]), Constraint(-1, demos[0][-1])]
+    assert refitted.best_params_["stretch_gain"] == min(batched.gains)
+    assert jerk(refitted.reproduce(pins)) > 10 * jerk(batched.reproduce(pins))

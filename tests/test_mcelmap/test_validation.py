@@ -11,6 +11,7 @@ from mcelmap import reference as dense
 from mcelmap.clustering import cluster_statistics, nearest_nodes
 from mcelmap.constraints import compile_constraints
 from mcelmap.demonstrations import resample, stack_demonstrations
+from mcelmap.errors import ConfigurationError
 from mcelmap.node_weights import agreement, node_factors
 from mcelmap.problem import EqualitySolver, node_operators
 from mcelmap.tuning import simplex_grid
@@ -18,6 +19,7 @@ from mcelmap.validation import (
     HeldOutProblems,
     SingleDemonstrationWarning,
     solve_pinned_ends,
+    validated_gain,
     validated_search,
 )
 
@@ -146,6 +148,40 @@ def test_search_finds_at_least_the_best_of_a_brute_force_grid():
     assert at_choice <= best * (1 + 1e-9)
     assert gains.min() <= result.gain <= gains.max()
     assert result.held_out
+
+
+@pytest.mark.parametrize("weights", [(1.0, 0.0, 0.0), (1 / 3, 1 / 3, 1 / 3)])
+def test_gain_search_at_fixed_weights_is_the_brute_force_argmin(weights):
+    demos, data, reference, labels = _small_problem(seed=5, n_demos=4)
+    problems = _held_out(demos, data, labels, reference)
+    gains = np.array([0.01, 0.1, 1.0, 10.0])
+    result = validated_gain(problems, np.array(weights), gains)
+    brute = [_brute_force_criterion(demos, data, labels, reference, weights, g) for g in gains]
+    assert result.gain == gains[int(np.argmin(brute))]
+    assert result.score**2 == pytest.approx(min(brute), rel=1e-6)
+    assert result.alphas is None and result.n_candidates == gains.size and result.held_out
+
+
+def test_a_fixed_weighting_with_tune_gain_chooses_its_gain_on_the_pilot_clustering(lasa):
+    demos = lasa("Sshape")
+    model = MCElmap(weighting="uniform", tune_gain=True).fit(demos)
+    np.testing.assert_allclose(model.weights_, [1 / 3, 1 / 3, 1 / 3])
+    assert model.stretch_gain_ == model.bend_gain_ and model.stretch_gain_ in model.gains
+    assert model.node_power_ == 0.0 and np.isfinite(model.validation_score_)
+    # Its map is the one solve on the Cartesian pilot's clustering, as "validated" makes.
+    pilot = MCElmap(weighting="cartesian").fit(demos)
+    assert model.n_iter_ == pilot.n_iter_ + 1
+    untuned = MCElmap(weighting="uniform").fit(demos)
+    assert untuned.validation_score_ is None and untuned.stretch_gain_ == 2.0
+
+
+def test_tune_gain_needs_fixed_weights():
+    demos = random_demos(np.random.default_rng(2), 3, 40, 2)
+    for weighting in ("auto", "beta-only", "validated"):
+        with pytest.raises(ConfigurationError, match="tune_gain=True needs fixed weights"):
+            MCElmap(n_nodes=10, weighting=weighting, tune_gain=True).fit(demos)
+    with pytest.raises(ConfigurationError, match="tune_gain"):
+        MCElmap(n_nodes=10, weighting="cartesian", tune_gain=1).fit(demos)
 
 
 def test_one_demonstration_is_scored_in_sample_with_a_warning():
