@@ -585,8 +585,10 @@ the shapes) and how many fits met its stopping rule; and NShape's weights
 The baselines run under their plain names are tuned at every fit by the held-out criterion
 that chooses mc-elmap's own parameters (`mcelmap.tuner`: leave one demonstration out, each
 held-out demonstration reproduced from its own ends and scored by its samples' distance to
-the reproduction, on the training demonstrations only); `<name>/default` is the same method
-untuned. The settings chosen, and on how many shapes:
+the reproduction, on the training demonstrations only; the Cartesian and uniform maps in
+mc-elmap's own batched form, `MCElmap(tune_gain=True)`, so they differ from mc-elmap only in
+the weights); `<name>/default` is the same method untuned. The settings chosen, and on how
+many shapes:
 
 {tuned}
 
